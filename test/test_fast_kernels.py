@@ -169,7 +169,7 @@ FORCE_FIELDS = ('normal', 'drawbar_pull', 'resistance_moment', 'side', 'steering
 
 
 def _py_forces(kw, soil, wbar, direction, activity, gravity=tm.STANDARD_GRAVITY,
-               max_entry_angle=tm.DEFAULT_MAX_ENTRY_ANGLE):
+               max_entry_angle=tm.DEFAULT_MAX_ENTRY_ANGLE, sinkage_slip=None):
     kern = tk.forces_kernel.py_func if tk.HAVE_NUMBA else tk.forces_kernel
     n = kw['sinkage'].shape[0]
     if wbar is None:
@@ -185,7 +185,8 @@ def _py_forces(kw, soil, wbar, direction, activity, gravity=tm.STANDARD_GRAVITY,
         'deformation_radius')]
     assert kern(*rows, tm._soil_params(soil), mode, wb,
                 np.zeros(0) if direction is None else direction,
-                np.zeros(0) if activity is None else activity, gravity, math.cos(max_entry_angle),
+                np.zeros(0) if activity is None else activity,
+                np.zeros(0) if sinkage_slip is None else sinkage_slip, gravity, math.cos(max_entry_angle),
                 tm._BETA_MAX, tm._U, tm._W, tm._FW, tm._REM, out, cl) == 0
     return dict(zip(FORCE_FIELDS, list(out) + [cl]))
 
@@ -317,3 +318,34 @@ def test_jit_without_a_cache_location_still_compiles():
         with pytest.raises(RuntimeError, match='cannot cache'):
             numba.njit(cache=True)(ns['f'])
         assert hasattr(g, 'py_func')
+
+
+@pytest.mark.parametrize('soil_name', ['toyoura_flat', 'toyoura_slope'])
+def test_sinkage_slip_sets_the_exponent_only(soil_name):
+    """``sinkage_slip`` replaces |s| in N = n0 + n1 |s| and nothing else: equal to
+    ``slip`` it changes nothing (bit for bit); with N fixed by it, the result
+    equals the reference's, the pure-Python kernel's, and the reference
+    evaluated with a soil whose n0 is n0 + n1 |sinkage_slip| and n1 = 0."""
+    import dataclasses
+    soil = load_soil(soil_name)
+    rng = np.random.default_rng(11)
+    kw = _force_inputs(rng, 24)
+    ss = rng.uniform(-1.0, 1.0, 24)
+    a = tm.wheel_soil_forces(soil=soil, **kw)
+    b = tm.wheel_soil_forces(soil=soil, sinkage_slip=np.array(kw['slip'], dtype=float), **kw)
+    for f in FORCE_FIELDS:
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+    fast = tm.wheel_soil_forces(soil=soil, sinkage_slip=ss, **kw)
+    ref = tm._wheel_soil_forces_reference(soil=soil, sinkage_slip=ss, **kw)
+    py = _py_forces(kw, soil, None, None, None, sinkage_slip=ss)
+    for f in FORCE_FIELDS:
+        np.testing.assert_allclose(getattr(fast, f), getattr(ref, f), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(getattr(fast, f), py[f], rtol=1e-12, atol=1e-12)
+    for i in range(24):
+        s1 = dataclasses.replace(soil, n0=soil.n0 + soil.n1 * abs(float(np.clip(ss[i], -1, 1))), n1=0.0)
+        one = {k: (np.asarray(v)[i:i + 1] if np.ndim(v) else v) for k, v in kw.items()}
+        r1 = tm._wheel_soil_forces_reference(soil=s1, mean_normal_force=float(np.mean(ref.normal)), **one)
+        r0 = tm._wheel_soil_forces_reference(soil=soil, sinkage_slip=ss[i:i + 1],
+                                             mean_normal_force=float(np.mean(ref.normal)), **one)
+        for f in FORCE_FIELDS:
+            np.testing.assert_allclose(getattr(r0, f), getattr(r1, f), rtol=1e-12, atol=1e-12)

@@ -28,20 +28,21 @@ _TINY_LOAD = 1e-12
 
 @_jit
 def forces_kernel(z, s_in, beta_in, r, b, h, rs, ri, sp, wmode, wbar, direction, activity,
-                  gravity, cos_max, beta_max, U, W, FW, REM, out, clamped):
+                  sink_slip, gravity, cos_max, beta_max, U, W, FW, REM, out, clamped):
     """Eq. 16-20 on n wheels.  Returns 0, or 1 if an input or a result is not
     finite or the geometry is not positive (outputs undefined: the caller runs
     the reference, which raises the precise error).
 
     Inputs (n,): z, s_in, beta_in, r, b, h (only checked >= 0), rs, ri;
     ``wmode`` 0: W_bar = mean F_N of this call, 1: scalar ``wbar[0]``,
-    2: per-wheel ``wbar`` (n,); ``direction`` / ``activity`` (n,) or size 0
-    (= None).  ``out`` (9, n): F_N, F_DP, M_R, F_S, M_S, M_O, theta1, theta_m,
+    2: per-wheel ``wbar`` (n,); ``direction`` / ``activity`` / ``sink_slip``
+    (the slip whose magnitude sets N) (n,) or size 0 (= None).  ``out`` (9, n): F_N, F_DP, M_R, F_S, M_S, M_O, theta1, theta_m,
     theta1p; ``clamped`` (n,) bool.
     """
     n = z.shape[0]
     has_dir = direction.shape[0] > 0
     has_act = activity.shape[0] > 0
+    has_ss = sink_slip.shape[0] > 0
     for i in range(n):
         if not (math.isfinite(z[i]) and math.isfinite(s_in[i]) and math.isfinite(beta_in[i])):
             return 1
@@ -53,6 +54,8 @@ def forces_kernel(z, s_in, beta_in, r, b, h, rs, ri, sp, wmode, wbar, direction,
         if has_dir and not math.isfinite(direction[i]):
             return 1
         if has_act and not math.isfinite(activity[i]):
+            return 1
+        if has_ss and not math.isfinite(sink_slip[i]):
             return 1
         if wmode == 2 and not math.isfinite(wbar[i]):
             return 1
@@ -97,7 +100,8 @@ def forces_kernel(z, s_in, beta_in, r, b, h, rs, ri, sp, wmode, wbar, direction,
         depth_m = (s3h * sh) * (2.0 * ri_)
         s = min(max(s_in[i], -1.0), 1.0)
         K_s = k_phi if k_c == 0.0 else k_c / b[i] + k_phi
-        sigma_m = K_s * depth_m ** (n0 + n1 * abs(s))
+        s_n = min(max(sink_slip[i], -1.0), 1.0) if has_ss else s
+        sigma_m = K_s * depth_m ** (n0 + n1 * abs(s_n))
         one_s = 1.0 - s
         j_m = rs[i] * ((theta1p - tm) - one_s * (math.sin(theta1p) - sin_m))
         D = math.copysign(-math.expm1(abs(j_m) * (-1.0 / k)), j_m)

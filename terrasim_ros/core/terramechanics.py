@@ -119,7 +119,8 @@ class WheelMotion:
 def wheel_soil_forces(*, sinkage, slip, skid, radius, width, lug_height, shearing_radius,
                       deformation_radius, soil, mean_normal_force=None, direction=None,
                       activity=None, gravity=STANDARD_GRAVITY,
-                      max_entry_angle=DEFAULT_MAX_ENTRY_ANGLE) -> WheelSoilForces:
+                      max_entry_angle=DEFAULT_MAX_ENTRY_ANGLE,
+                      sinkage_slip=None) -> WheelSoilForces:
     """Soil forces and moments on n wheels (Eq. 16-20).
 
     Args (arrays ``(n,)``; the wheel geometry may also be scalars):
@@ -144,6 +145,10 @@ def wheel_soil_forces(*, sinkage, slip, skid, radius, width, lug_height, shearin
             (:func:`wheel_motion`); ``None`` = 1.  F_N is never scaled.
         gravity: g [m/s^2] for the bulldozing soil weight rho g.
         max_entry_angle: bound on theta1 [rad], in (0, pi/2].
+        sinkage_slip: the slip [-] (n,) whose magnitude sets the sinkage
+            exponent ``N = n0 + n1 |s|`` (clipped to [-1, 1]); ``None`` = ``slip``.
+            An engine passes a slip state that lags over wheel travel here
+            (slip-sinkage needs the wheel to travel, docs/engine.md).
 
     Returns a :class:`WheelSoilForces` (new arrays ``(n,)`` each call; treat as read-only).
     Raises :class:`TerramechanicsInputError` for non-finite or misshaped input
@@ -164,14 +169,14 @@ def wheel_soil_forces(*, sinkage, slip, skid, radius, width, lug_height, shearin
             z = np.array(z)
         out = _forces_fast(z, slip, skid, radius, width, lug_height, shearing_radius,
                            deformation_radius, soil, mean_normal_force, direction, activity,
-                           gravity, max_entry_angle)
+                           gravity, max_entry_angle, sinkage_slip)
         if out is not None:
             return out
     return _wheel_soil_forces_reference(
         sinkage=sinkage, slip=slip, skid=skid, radius=radius, width=width, lug_height=lug_height,
         shearing_radius=shearing_radius, deformation_radius=deformation_radius, soil=soil,
         mean_normal_force=mean_normal_force, direction=direction, activity=activity,
-        gravity=gravity, max_entry_angle=max_entry_angle)
+        gravity=gravity, max_entry_angle=max_entry_angle, sinkage_slip=sinkage_slip)
 
 
 _SCALARS = (float, int, np.float64)
@@ -215,7 +220,8 @@ def _soil_params(soil):
 
 
 def _forces_fast(z, slip, skid, radius, width, lug_height, shearing_radius, deformation_radius,
-                 soil, mean_normal_force, direction, activity, gravity, max_entry_angle):
+                 soil, mean_normal_force, direction, activity, gravity, max_entry_angle,
+                 sinkage_slip=None):
     from terrasim_ros.core._terramechanics_kernels import forces_kernel
     n = z.shape[0]
     s = _rows(slip, n)
@@ -239,6 +245,12 @@ def _forces_fast(z, slip, skid, radius, width, lug_height, shearing_radius, defo
         ac = _rows(activity, n)
         if ac is None:
             return None
+    if sinkage_slip is None:
+        ss = _EMPTY
+    else:
+        ss = _rows(sinkage_slip, n)
+        if ss is None:
+            return None
     w = mean_normal_force
     if w is None:
         mode, wb = 0, _EMPTY
@@ -252,7 +264,7 @@ def _forces_fast(z, slip, skid, radius, width, lug_height, shearing_radius, defo
         return None
     out = np.empty((9, n))
     clamped = np.empty(n, dtype=bool)
-    if forces_kernel(z, s, beta, r, b, h, rs, ri, _soil_params(soil), mode, wb, dr, ac,
+    if forces_kernel(z, s, beta, r, b, h, rs, ri, _soil_params(soil), mode, wb, dr, ac, ss,
                      float(gravity), math.cos(max_entry_angle), _BETA_MAX, _U, _W, _FW, _REM,
                      out, clamped):
         return None
@@ -266,7 +278,8 @@ def _forces_fast(z, slip, skid, radius, width, lug_height, shearing_radius, defo
 def _wheel_soil_forces_reference(*, sinkage, slip, skid, radius, width, lug_height, shearing_radius,
                                  deformation_radius, soil, mean_normal_force=None, direction=None,
                                  activity=None, gravity=STANDARD_GRAVITY,
-                                 max_entry_angle=DEFAULT_MAX_ENTRY_ANGLE) -> WheelSoilForces:
+                                 max_entry_angle=DEFAULT_MAX_ENTRY_ANGLE,
+                                 sinkage_slip=None) -> WheelSoilForces:
     """Vectorised numpy reference of :func:`wheel_soil_forces` (same arguments and result)."""
     z = np.asarray(sinkage, dtype=float)
     if z.ndim != 1:
@@ -283,10 +296,12 @@ def _wheel_soil_forces_reference(*, sinkage, slip, skid, radius, width, lug_heig
         direction = np.asarray(direction, dtype=float)
     if activity is not None:
         activity = np.asarray(activity, dtype=float)
+    if sinkage_slip is not None:
+        sinkage_slip = np.asarray(sinkage_slip, dtype=float)
     named = (('sinkage', z), ('slip', s), ('skid', beta), ('radius', r), ('width', b),
              ('shearing_radius', rs), ('deformation_radius', ri), ('lug_height', h),
              ('mean_normal_force', mean_normal_force), ('direction', direction),
-             ('activity', activity))
+             ('activity', activity), ('sinkage_slip', sinkage_slip))
     _check_shapes(n, [item for item in named[1:] if item[1] is not None
                       and item[0] != 'mean_normal_force'])
     if not 0.0 < max_entry_angle <= 0.5 * math.pi:
@@ -329,7 +344,8 @@ def _wheel_soil_forces_reference(*, sinkage, slip, skid, radius, width, lug_heig
     B = (0.5 * sin_m - np.cos(x3) * sh) * two_inv_tm
     C = tm
     depth_m = (s3h * sh) * (2.0 * r)                 # r (cos theta_m - cos theta1) [m]
-    abs_s = np.abs(s)
+    abs_s = np.abs(s if sinkage_slip is None
+                   else np.minimum(np.maximum(sinkage_slip, -1.0), 1.0) + 0.0 * s)
     K_s = soil.k_phi if soil.k_c == 0.0 else soil.k_c / b + soil.k_phi
     sigma_m = K_s * depth_m ** (soil.n0 + soil.n1 * abs_s)
     tan_phi = math.tan(soil.friction_angle)
