@@ -40,3 +40,10 @@ wheels:
   - {<<: *wheel, name: wheel_4, link: wheel_4_link, joint: wheel_4_joint}   # rear right (paper's wheel 4)
 
 steering: []
+
+# Body-twist command limits (set_body_twist, cmd_vel), as diff_drive_controller's
+# linear.x.* / angular.z.* (assumed: gentle for a 30 kg rover on sand; a stop
+# from 0.25 m/s takes 0.5 s and ~6 cm).  Raw wheel arrays bypass them.
+command_limits:
+  linear:  {max_velocity: 0.6, max_acceleration: 0.5, max_deceleration: 0.5, max_jerk: 5.0}   # m/s, m/s^2, m/s^3
+  angular: {max_velocity: 2.0, max_acceleration: 1.5, max_deceleration: 1.5, max_jerk: 15.0}  # rad/s, rad/s^2, rad/s^3

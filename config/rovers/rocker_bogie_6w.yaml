@@ -48,3 +48,10 @@ steering:
   - {<<: *steer, name: front_right_steer, joint: front_right_steer_joint}
   - {<<: *steer, name: rear_left_steer, joint: rear_left_steer_joint}
   - {<<: *steer, name: rear_right_steer, joint: rear_right_steer_joint}
+
+# Body-twist command limits (set_body_twist, cmd_vel), as diff_drive_controller's
+# linear.x.* / angular.z.* (estimated: MER-class drives accelerate gently;
+# max_velocity = max_speed r_s).  Raw wheel arrays bypass them.
+command_limits:
+  linear:  {max_velocity: 0.13, max_acceleration: 0.25, max_deceleration: 0.25, max_jerk: 2.5}  # m/s, m/s^2, m/s^3
+  angular: {max_velocity: 0.5, max_acceleration: 0.5, max_deceleration: 0.5, max_jerk: 5.0}     # rad/s, rad/s^2, rad/s^3

@@ -189,6 +189,9 @@ class RoverModel:
     steering_position_nominal: np.ndarray
     frames: dict = field(repr=False)
     coupled: bool = False
+    #: Body-twist command limits ``{'linear': AxisLimits, 'angular': AxisLimits}``
+    #: (``commands.AxisLimits``; the rover file's ``command_limits``); none = unlimited.
+    command_limits: dict = field(default=None, repr=False)
 
     @property
     def nw(self) -> int:
@@ -498,7 +501,9 @@ def _get(file, mapping, key, element, kind=float, default=None, required=False, 
     return val
 
 
-_TOP_KEYS = {'name', 'urdf', 'drive', 'couplings', 'wheels', 'steering', 'description'}
+_TOP_KEYS = {'name', 'urdf', 'drive', 'couplings', 'wheels', 'steering', 'description',
+             'command_limits'}
+_LIMIT_KEYS = {'max_velocity', 'max_acceleration', 'max_deceleration', 'max_jerk'}
 _WHEEL_KEYS = {'name', 'link', 'joint', 'radius', 'width', 'lug_height', 'lug_count',
                'shearing_radius', 'deformation_radius', 'max_torque', 'max_speed', 'kp', 'ki'}
 _STEER_KEYS = {'name', 'joint', 'lower', 'upper', 'max_rate', 'max_torque', 'kp', 'kd'}
@@ -756,5 +761,32 @@ def load_rover(name_or_path) -> RoverModel:
         steering_position_nominal=_ro(np.reshape(steer_pos, (-1, 3))),
         frames={k: (v[0], _ro(v[1]), _ro(v[2])) for k, v in frames.items()},
         coupled=bool(dependent),
+        command_limits=_command_limits(source, doc.get('command_limits')),
     )
     return model
+
+
+def _command_limits(source, section) -> dict:
+    """``command_limits: {linear: {...}, angular: {...}}`` of a rover file ->
+    ``{'linear': AxisLimits, 'angular': AxisLimits}``; keys per axis:
+    max_velocity, max_acceleration, max_deceleration, max_jerk (SI, > 0;
+    0 or absent = no limit)."""
+    from terrasim_ros.core.commands import AxisLimits
+    out = {'linear': AxisLimits(), 'angular': AxisLimits()}
+    if section is None:
+        return out
+    if not isinstance(section, dict):
+        raise RoverFileError(source, 'command_limits', 'must be a mapping with linear and angular')
+    _check_keys(source, section, {'linear', 'angular'}, 'command_limits')
+    for axis, lim in section.items():
+        el = f'command_limits.{axis}'
+        if not isinstance(lim, dict):
+            raise RoverFileError(source, el, 'must be a mapping')
+        _check_keys(source, lim, _LIMIT_KEYS, el)
+        vals = {}
+        for k, v in lim.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise RoverFileError(source, f'{el}.{k}', f'must be a number >= 0 (0 = no limit), got {v!r}')
+            vals[k] = math.inf if v == 0 else float(v)
+        out[axis] = AxisLimits(**vals)
+    return out
