@@ -10,6 +10,8 @@ Wheel motors (one per wheel, arrays ``(nw,)``)::
     e     = w_ref - w                                        rad/s
     u     = kp e + ki I                                      N m
     tau   = clip(u, -max_torque, max_torque)                 N m
+    tau   = clip(tau, -g (max_speed + w), g (max_speed - w))  speed governor,
+            g = max_torque / (SPEED_BAND max_speed): never driven past max_speed
     I    += e dt      unless saturated and e drives further into saturation
 
 The integral is also clamped so that ``|ki I| <= max_torque`` (anti-windup).
@@ -29,7 +31,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ['WheelMotors', 'SteeringServos']
+__all__ = ['WheelMotors', 'SteeringServos', 'SPEED_BAND']
+
+#: Speed governor of the wheel motors (a voltage-limited drive's back-EMF
+#: line): the torque that drives a wheel faster falls linearly from
+#: ``max_torque`` at ``(1 - SPEED_BAND) max_speed`` to 0 at ``max_speed`` and
+#: brakes beyond it (slope ``max_torque / (SPEED_BAND max_speed)``), so a motor
+#: never drives its wheel past ``max_speed``.
+SPEED_BAND = 0.1
 
 
 @dataclass
@@ -86,7 +95,7 @@ class WheelMotors:
             # Python without numba)
             motor_kernel(np.ascontiguousarray(command), np.ascontiguousarray(speed), self.kp,
                          self.ki, self.max_torque, self.max_speed, self._i_max, integral,
-                         float(self.dt), bool(update), tau, damping)
+                         float(self.dt), bool(update), SPEED_BAND, tau, damping)
             if update:
                 self.integral = integral
             return tau, damping
@@ -99,11 +108,21 @@ class WheelMotors:
         u = self.kp * err + self.ki * self.integral
         tau = np.clip(u, -self.max_torque, self.max_torque)
         saturated = u != tau
+        damp = np.where(saturated, 0.0, self.kp)
+        g = self.max_torque / (SPEED_BAND * self.max_speed)
+        hi = g * (self.max_speed - speed)
+        lo = -g * (self.max_speed + speed)
+        up, down = tau > hi, tau < lo
+        damp = np.where(up, np.where(hi > -self.max_torque, g, 0.0), damp)
+        damp = np.where(down & ~up, np.where(lo < self.max_torque, g, 0.0), damp)
+        tau = np.where(up, np.maximum(hi, -self.max_torque),
+                       np.where(down, np.minimum(lo, self.max_torque), tau))
+        saturated = saturated | up | down
         if update:
             windup = saturated & (err * u > 0.0)
             new = self.integral + np.where(windup, 0.0, err * self.dt)
             self.integral = np.clip(new, -self._i_max, self._i_max)
-        return tau, np.where(saturated, 0.0, self.kp)
+        return tau, damp
 
 
 @dataclass
