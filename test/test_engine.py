@@ -160,6 +160,7 @@ def test_skid_steer_positive_wz_turns_left(flat_sim):
     sim = flat_sim
     sim.reset(0.0, 0.0, 0.0)
     sim.set_body_twist(0.15, 0.3)
+    sim.step(20)       # the command limits ramp the twist up
     cmd = sim.snapshot().commanded_wheel_speeds
     left = sim.model.wheel_position_nominal[:, 1] > 0
     assert np.all(cmd[~left] > cmd[left])

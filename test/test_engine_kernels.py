@@ -11,6 +11,7 @@ import pytest
 
 from terrasim_ros.core import _engine_kernels as ek
 from terrasim_ros.core import engine
+from terrasim_ros.core import step as step_module
 from terrasim_ros.core.engine import Simulator
 
 pytestmark = pytest.mark.skipif(not ek.HAVE_NUMBA, reason='numba not installed (kernels are plain Python)')
@@ -29,7 +30,7 @@ def _record(monkeypatch, names):
                 calls[name].append([a.copy() if isinstance(a, np.ndarray) else a for a in args])
                 return fn(*args)
             return wrapper
-    monkeypatch.setattr(engine, '_ek', Rec())
+    monkeypatch.setattr(step_module, '_ek', Rec())
     return calls
 
 
@@ -112,7 +113,7 @@ def test_commit_kernel_soil_memory_and_anchor_match_soilcontact(monkeypatch):
 def test_step_kernels_match_py_func_and_numpy(monkeypatch):
     """implicit_kernel (assembly + pivoted LU) against numpy's solve and the
     one-pass dynamics' generalized forces; integrate_kernel against
-    engine._quat_step; both against their py_func."""
+    step_module._quat_step; both against their py_func."""
     calls = _record(monkeypatch, ['implicit_kernel', 'integrate_kernel'])
     for sim, n in _runs():
         sim.step(n)
@@ -140,13 +141,13 @@ def test_step_kernels_match_py_func_and_numpy(monkeypatch):
         pos, quat, q, v, dt, dof, lim, po, qo, qq, stats = \
             [x.copy() if isinstance(x, np.ndarray) else x for x in args]
         assert ek.integrate_kernel(pos, quat, q, v, dt, dof, lim, po, qo, qq, stats) == 0
-        np.testing.assert_allclose(qo, engine._quat_step(quat, v[3:6], dt), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(qo, step_module._quat_step(quat, v[3:6], dt), rtol=0, atol=1e-15)
         np.testing.assert_allclose(po, pos + dt * v[:3], rtol=0, atol=1e-15)
         assert stats[0] == pytest.approx(np.linalg.norm(v[:3]), rel=1e-14)
 
 
 def test_motor_kernel_matches_numpy_reference_and_py_func():
-    from terrasim_ros.core.actuators import WheelMotors
+    from terrasim_ros.core.actuators import SPEED_BAND, WheelMotors
     rng = np.random.default_rng(5)
     n = 6
     kw = dict(kp=rng.uniform(0.5, 3, n), ki=rng.uniform(0, 20, n), max_torque=rng.uniform(0.5, 2, n),
@@ -162,7 +163,7 @@ def test_motor_kernel_matches_numpy_reference_and_py_func():
         np.testing.assert_array_equal(da, db)
         np.testing.assert_allclose(a.integral, b.integral, rtol=1e-15, atol=1e-300)
         args = [cmd, w, a.kp, a.ki, a.max_torque, a.max_speed, a._i_max, a.integral.copy(),
-                a.dt, True, np.empty(n), np.empty(n)]
+                a.dt, True, SPEED_BAND, np.empty(n), np.empty(n)]
         _compare(ek.motor_kernel, args)
 
 

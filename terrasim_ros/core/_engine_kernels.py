@@ -55,7 +55,7 @@ def contact_motion_kernel(wv, wo, wrot, frame, z, zmax, dz, vc, spin, axle, z2):
 @_jit
 def soil_terms_kernel(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f_ms, f_th1,
                       zmax, fmax, anchor, fnprev, r, width, mw, prm,
-                      wc, ww, parts, aux, flags, stick, U, C, Kg, nJ, Kw):
+                      wc, ww, parts, aux, flags, stick, U, C, Kg, nJ, Kw, dWc):
     """Soil wrenches of one step and their derivatives for the implicit step.
 
     Inputs, nw wheels, nv generalized velocities:
@@ -84,7 +84,10 @@ def soil_terms_kernel(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f
     (nw, 4, nv) contact-frame velocity map ((v_x, v_y, v_z) = A_e^T J_v, spin
     = y^T J_w); ``C`` (nv, nv) = -sum J^T B dW/du U; ``Kg`` (nv, nv) = sum
     J^T B dW/dz (z_e^T J_v); ``nJ`` (nw, nv) = z_e^T J_v; ``Kw`` (nw, nv) =
-    J^T B dW/dz.
+    J^T B dW/dz; ``dWc`` (nw, 6, 5): the derivatives of the wrench about the
+    wheel centre in the contact frame (F_DP, F_S, F_N, M_x, M_y, M_z) by
+    (v_x, v_y, v_z, spin, sinkage), as the implicit step uses them (so the
+    engine can report the wrench the step applied).
     """
     nw = z.shape[0]
     nv = J.shape[2]
@@ -225,7 +228,9 @@ def soil_terms_kernel(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f
                 aux[0, i] = lam
                 aux[1, i] = wgt
                 aux[2, i] = speed
-                flags[0, i] = (z[i] >= zmax[i]) and (z[i] > 0.0) and (fn > 0.0)
+                # loading branch, or at its end (the perturbed-sinkage row, and so the
+                # stiffness of the implicit step, is on the loading curve)
+                flags[0, i] = (z[i] + dz >= zmax[i]) and (z[i] > 0.0) and (fn > 0.0)
                 flags[1, i] = (wgt >= 1.0) or (ze <= 0.0)
             # wrench about the wheel centre, contact frame: (F, M_O, -M_R, M_S)
             W6[k, 0] = fdp
@@ -251,6 +256,10 @@ def soil_terms_kernel(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f
             if gw[cj] * dwu[c] < 0.0:
                 for j in range(6):
                     dW[j, cc] += gw[j] * dwu[c]
+        for j in range(6):
+            for c in range(4):
+                dWc[i, j, c] = dW[j, c]
+            dWc[i, j, 4] = bz[j]
         # rotate to the inertial frame (force and moment blocks)
         for a3 in range(3):
             ww[i, a3] = frame[i, a3, 0] * W6[0, 0] + frame[i, a3, 1] * W6[0, 1] + frame[i, a3, 2] * W6[0, 2]
@@ -386,7 +395,7 @@ def commit_kernel(z, z_eff, fn_load, vc, U, v_new, released, speed, slip, skid, 
 
 @_jit
 def motor_kernel(command, speed, kp, ki, max_torque, max_speed, i_max, integral, dt, update,
-                 tau, damping):
+                 band_frac, tau, damping):
     """Wheel-speed PI motors (actuators.WheelMotors.torque) on (nw,) arrays:
     writes ``tau`` (N m) and ``damping`` (= -d tau / d speed, N m s/rad); with
     ``update`` advances ``integral`` in place (anti-windup, clamp)."""
@@ -397,8 +406,25 @@ def motor_kernel(command, speed, kp, ki, max_torque, max_speed, i_max, integral,
         u = kp[i] * err + ki[i] * integral[i]
         t = min(max(u, -max_torque[i]), max_torque[i])
         saturated = u != t
+        d = 0.0 if saturated else kp[i]
+        # speed governor (back-EMF line): |tau| driving the wheel beyond
+        # max_speed falls linearly to 0 over the last band of max_speed and
+        # turns into braking beyond it, so the motor never drives the wheel past
+        # max_speed; its slope enters the implicit step as damping
+        band = band_frac * max_speed[i]
+        g = max_torque[i] / band
+        hi = g * (max_speed[i] - speed[i])
+        lo = -g * (max_speed[i] + speed[i])
+        if t > hi:
+            t = max(hi, -max_torque[i])
+            d = g if hi > -max_torque[i] else 0.0
+            saturated = True
+        elif t < lo:
+            t = min(lo, max_torque[i])
+            d = g if lo < max_torque[i] else 0.0
+            saturated = True
         tau[i] = t
-        damping[i] = 0.0 if saturated else kp[i]
+        damping[i] = d
         if update:
             new = integral[i] + (0.0 if (saturated and err * u > 0.0) else err * dt)
             integral[i] = min(max(new, -i_max[i]), i_max[i])

@@ -5,101 +5,68 @@ description (``RoverModel``, ``Soil``, ``DEM``) and a mutable state, and
 advances it by a fixed step.  See docs/engine.md for the scheme, the
 regularisation near rest, the plastic soil model and the step-size study.
 
-One step of ``dt`` seconds (all quantities at the start of the step):
+The engine's rooms (docs/architecture.md):
 
-1. forward kinematics: wheel centres, wheel frames (x heading, y spin axis),
-   wheel-centre velocities, absolute wheel spin rates;
-2. wheel contacts on the DEM (contact plane, sinkage, contact frame);
-3. slip ratio, skid angle and travel sense from the wheel-centre velocity in
-   the contact frame and the absolute spin rate (``terramechanics.wheel_motion``);
-   the forces use *transient* values relaxed toward them over the
-   contact-patch length;
-4. wheel-soil forces (Eq. 16-20) at the *plastic* sinkage (see
-   :mod:`terrasim_ros.core.soilcontact`), with ``W_bar`` the mean of the
-   normal forces of the previous step; tangential forces blended into a
-   static friction near rest (pre-slip hand-over); six row sets (nominal
-   and five perturbed) for finite-difference Jacobians, in one compiled loop
-   (``_engine_kernels``; the paper's forces once per sinkage);
-5. Eq. 30 wrench in the contact frame, Eq. 31 to the wheel centre;
-6. actuator torques (wheel PI motors, steering PD servos), the external force;
-7. mass matrix and generalized forces (Eq. 9-11);
-8. linearly implicit Euler: ``(H + dt C + dt^2 K) dv = dt (f - dt K v)`` with
-   the soil's velocity Jacobian ``C`` and sinkage stiffness ``K`` (and the
-   controllers' gains), then positions with the new velocities; the
-   orientation by the exact exponential map of the new angular velocity,
-   renormalised.
+* this module -- the public :class:`Simulator` (commands, reset, terrain
+  change, stepping with substep retries, snapshots) and :class:`Snapshot`;
+* :mod:`~terrasim_ros.core.step` -- one implicit step as named stages
+  (contact, soil forces, dynamics terms, implicit solve, integration, guards,
+  commit);
+* :mod:`~terrasim_ros.core.soilcontact` -- the soil-contact laws (plastic
+  rut memory, static friction, rest blend);
+* :mod:`~terrasim_ros.core.setdown` -- placing the rover at rest on the terrain;
+* :mod:`~terrasim_ros.core.commands` -- body twist -> wheel speeds through
+  ``r_s``, and the command limits (acceleration, jerk);
+* :mod:`~terrasim_ros.core.actuators` -- wheel PI motors with a speed
+  governor, steering servos; :mod:`~terrasim_ros.core.mobility` -- what the
+  rover is doing (ok, immobilised, sliding, tipped).
 
-The new state is checked (finite, sinkage below the wheel radius, speeds
-within far bounds, base not flipped) before it is committed: a bad step
-raises :class:`SimulationError` and leaves the previous state in place.
+A step whose guard fires (non-finite state, sinkage reaching the wheel
+radius, speeds far past limits, base flipped) is retried from the same state
+in 2, 4, ... substeps; only if the finest retry fails does it raise
+:class:`SimulationError`, leaving the previous state in place.
 
 Units: SI (m, s, rad, N, N m, kg); inertial frame = odom, z up; quaternions
 ``(x, y, z, w)``.
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from terrasim_ros.core import dynamics as _dyn
-from terrasim_ros.core import terramechanics as _tm
-from terrasim_ros.core import _engine_kernels as _ek
+from terrasim_ros.core import setdown as _setdown
+from terrasim_ros.core import step as _step
+from terrasim_ros.core._engine_dynamics import _PublicDynamics, _TermsDynamics, _pick_dynamics  # noqa: F401
 from terrasim_ros.core.actuators import SteeringServos, WheelMotors
-from terrasim_ros.core.contact import wheel_contacts
+from terrasim_ros.core.commands import AxisLimits, TwistLimiter, twist_to_wheels
+from terrasim_ros.core.mobility import MobilityMonitor
 from terrasim_ros.core.rover import RoverModel, load_rover
 from terrasim_ros.core.soil import Soil, load_soil
 from terrasim_ros.core.soilcontact import PlasticSoilContact
+from terrasim_ros.core.step import (  # noqa: F401  (re-exported)
+    MAX_SUBSTEP_LEVEL, SINKAGE_SLIP_LENGTH, SLIP_REST_TIME, SLIP_SPEED_EPSILON, SimulationError,
+    _DV, _DZ, _WHEEL_SPEED_FACTOR)
 from terrasim_ros.core.spatial import quat_to_matrix
 from terrasim_ros.core.terrain import DEM, terrain_from_spec
 
-__all__ = ['Simulator', 'Snapshot', 'SimulationError', 'CommandError', 'DEFAULT_DT', 'GRAVITY']
+__all__ = ['Simulator', 'Snapshot', 'SimulationError', 'CommandError', 'DEFAULT_DT', 'MIN_DT',
+           'MAX_DT', 'GRAVITY']
 
 #: Default physics step (s), chosen by the accuracy study in docs/engine.md.
 DEFAULT_DT = 0.005
+#: Range of steps (s) the engine accepts: random:0 at (0.1 m/s, 0.1 rad/s) fails
+#: at dt >= 0.03 s and drifts at 0.02 s (0.142 vs 0.107 m/s converged); below
+#: 1e-4 s a set-down alone takes minutes (found by trial, issue 13).
+MIN_DT = 1.0e-4
+MAX_DT = 0.02
 #: Gravity (m/s^2), inertial frame: the default the Simulator applies
 #: (that of ``dynamics.GRAVITY``).
 GRAVITY = np.array(_dyn.GRAVITY, dtype=float)
 GRAVITY.setflags(write=False)
-
-#: Speed (m/s) below which the slip ratio is regularised (terramechanics.wheel_motion):
-#: slip-sinkage needs the wheel to travel; the skid angle the transient skid relaxes
-#: to is regularised by the same speed (atan2(d v_y, max(d v_x, eps))); see docs/engine.md.
-SLIP_SPEED_EPSILON = 0.02
-#: Time (s) in which the transient slip of a wheel at rest decays (1/e).
-SLIP_REST_TIME = 0.2
-
-# Finite-difference Jacobians of the soil wrench: six row sets per step
-# (nominal; v_x, v_y, v_z perturbed by _DV m/s; spin by _DV / r rad/s; sinkage
-# by _DZ m), see _engine_kernels.soil_terms_kernel.
-_NSETS = 6
-_DV = 1e-4
-_DZ = 1e-6
-
-# Set-down: viscous brake (N m s/rad) on the wheel joints while settling, so
-# the wheels do not roll while the motors' integrators could not yet hold them.
-_SETTLE_BRAKE = 1.0e4
-
-# Guard bounds ("far past limits"): a state beyond them is not physical.
-_MAX_BASE_SPEED = 20.0          # m/s
-_MAX_BASE_RATE = 50.0           # rad/s
-_WHEEL_SPEED_FACTOR = 10.0      # x max_speed (+ 10 rad/s)
-
-
-class SimulationError(RuntimeError):
-    """A step produced a non-finite or absurd state; names the step and cause.
-
-    Attributes: ``step`` (int, 1-based number of the step that failed),
-    ``time`` (s, simulated time before that step), ``cause`` (str).
-    """
-
-    def __init__(self, step: int, time: float, cause: str):
-        self.step = int(step)
-        self.time = float(time)
-        self.cause = str(cause)
-        super().__init__(f'simulation step {self.step} (t = {self.time:.6f} s): {self.cause}')
-
 
 class CommandError(ValueError):
     """A command has the wrong shape or a non-finite element (names it)."""
@@ -139,7 +106,8 @@ class Snapshot:
     commanded_wheel_speeds (nw,) rad/s, commanded_steering (ns,) rad,
     steering_names (ns,), steering_torques (ns,) N m,
     external_force (3,) N, energy_used (J): integral of the positive motor
-    power sum(max(tau w, 0)) dt since reset.
+    power sum(max(tau w, 0)) dt since reset;
+    mobility: 'ok' | 'immobilised' | 'sliding' | 'tipped' (core/mobility.py).
     """
     time: float
     step: int
@@ -174,26 +142,7 @@ class Snapshot:
     steering_torques: np.ndarray
     external_force: np.ndarray
     energy_used: float
-
-
-def _quat_step(q: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
-    """``exp(w dt / 2) * q`` renormalised (xyzw); scalar code, same as
-    ``spatial.quat_integrate_world``."""
-    wx, wy, wz = float(w[0]), float(w[1]), float(w[2])
-    th = math.sqrt(wx * wx + wy * wy + wz * wz) * dt
-    if th < 1e-12:
-        a = 0.5 * dt
-        dx, dy, dz, dw = a * wx, a * wy, a * wz, 1.0
-    else:
-        k = math.sin(0.5 * th) * dt / th
-        dx, dy, dz, dw = k * wx, k * wy, k * wz, math.cos(0.5 * th)
-    x, y, z, c = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-    ox = dw * x + dx * c + dy * z - dz * y
-    oy = dw * y - dx * z + dy * c + dz * x
-    oz = dw * z + dx * y - dy * x + dz * c
-    ow = dw * c - dx * x - dy * y - dz * z
-    n = math.sqrt(ox * ox + oy * oy + oz * oz + ow * ow)
-    return np.array([ox / n, oy / n, oz / n, ow / n])
+    mobility: str = 'ok'
 
 
 def _resolve(value, kind, load, what):
@@ -233,122 +182,6 @@ def _vector(name: str, value, n: int) -> np.ndarray:
     return a
 
 
-@dataclass(frozen=True)
-class _Forces:
-    """The wheel-soil force fields the engine uses (normal and tangential parts
-    may come from two evaluations, see ``Simulator._soil``)."""
-    normal: np.ndarray
-    drawbar_pull: np.ndarray
-    side: np.ndarray
-    resistance_moment: np.ndarray
-    overturning_moment: np.ndarray
-    steering_moment: np.ndarray
-    clamped: np.ndarray
-    theta1: np.ndarray
-
-
-class _KinView:
-    """The few kinematic quantities the step needs (inertial frame)."""
-    __slots__ = ('wheel_centres', 'wheel_headings', 'wheel_velocities',
-                 'wheel_angular_velocities', 'wheel_axles', 'base_com', 'wheel_rotations')
-
-
-class _PublicDynamics:
-    """Per-step dynamics through the public API of ``dynamics.py`` (reference path)."""
-
-    def __init__(self, model: RoverModel, gravity: np.ndarray):
-        self.model = model
-        self.gravity = gravity
-
-    def kinematics(self, st) -> _KinView:
-        self._st = st
-        kin = _dyn.forward_kinematics(self.model, st)
-        out = _KinView()
-        out.wheel_centres = kin.wheel_centres
-        out.wheel_headings = kin.wheel_rotations[:, :, 0]
-        # contiguous float64 copies for the engine's kernels
-        out.wheel_velocities = np.ascontiguousarray(kin.wheel_velocities, dtype=float)
-        out.wheel_angular_velocities = np.ascontiguousarray(kin.wheel_angular_velocities, dtype=float)
-        out.wheel_axles = kin.wheel_rotations[:, :, 1]
-        out.base_com = kin.com_positions[0]
-        out.wheel_rotations = np.ascontiguousarray(kin.wheel_rotations, dtype=float)
-        return out
-
-    def wheel_jacobians(self) -> np.ndarray:
-        return _dyn.wheel_jacobians(self.model, self._st)
-
-    def mass_and_forces(self, tau, base_wrench, wheel_wrenches):
-        """``(H (nv, nv), f (nv,))`` with ``H phidd = f`` (f = N + J^T N_ae - E)."""
-        m, st = self.model, self._st
-        phidd = _dyn.forward_dynamics(m, st, tau=tau, base_wrench=base_wrench,
-                                      wheel_wrenches=wheel_wrenches, gravity=self.gravity)
-        H = _dyn.mass_matrix(m, st)
-        return H, H @ phidd
-
-
-class _TermsDynamics(_PublicDynamics):
-    """The per-step quantities from the public one-pass ``dynamics.dynamics_terms``
-    (kinematics, H, E and the wheel Jacobians from one compiled kinematics pass)."""
-
-    def kinematics(self, st) -> _KinView:
-        t = _dyn.dynamics_terms(self.model, st, gravity=self.gravity)
-        self._terms = t
-        kin = t.kinematics
-        out = _KinView()
-        out.wheel_centres = kin.wheel_centres
-        out.wheel_headings = kin.wheel_rotations[:, :, 0]
-        out.wheel_velocities = kin.wheel_velocities
-        out.wheel_angular_velocities = kin.wheel_angular_velocities
-        out.wheel_axles = kin.wheel_rotations[:, :, 1]
-        out.base_com = kin.com_positions[0]
-        out.wheel_rotations = kin.wheel_rotations
-        return out
-
-    def wheel_jacobians(self) -> np.ndarray:
-        return self._terms.wheel_jacobians
-
-    def mass_and_forces(self, tau, base_wrench, wheel_wrenches):
-        t = self._terms
-        return t.mass_matrix, t.generalized_forces(tau=tau, base_wrench=base_wrench,
-                                                   wheel_wrenches=wheel_wrenches)
-
-
-def _pick_dynamics(model: RoverModel, gravity: np.ndarray) -> _PublicDynamics:
-    """The one-pass public path (``dynamics.dynamics_terms``) if it reproduces the
-    separate public functions on a seeded test state, else those functions."""
-    ref = _PublicDynamics(model, gravity)
-    cand = _agree(ref, _TermsDynamics, model, gravity)
-    return ref if cand is None else cand
-
-
-def _agree(ref, cls, model, gravity):
-    """An instance of ``cls`` if it reproduces ``ref`` on a seeded test state, else None."""
-    try:
-        fast = cls(model, gravity)
-        rng = np.random.default_rng(12345)
-        st = _dyn.state_at_rest(model, position=(0.1, -0.2, 0.3), yaw=0.4,
-                                q=0.1 * rng.standard_normal(model.nq))
-        st.base_linear_velocity = rng.standard_normal(3)
-        st.base_angular_velocity = rng.standard_normal(3)
-        st.qdot = rng.standard_normal(model.nq)
-        tau = rng.standard_normal(model.nq)
-        bw = rng.standard_normal(6)
-        ww = rng.standard_normal((model.nw, 6))
-        a, b = ref.kinematics(st), fast.kinematics(st)
-        for name in _KinView.__slots__:
-            if not np.allclose(getattr(a, name), getattr(b, name), rtol=1e-10, atol=1e-12):
-                return None
-        if not np.allclose(ref.wheel_jacobians(), fast.wheel_jacobians(), rtol=1e-10, atol=1e-12):
-            return None
-        Ha, fa = ref.mass_and_forces(tau, bw, ww)
-        Hb, fb = fast.mass_and_forces(tau, bw, ww)
-        if np.allclose(Ha, Hb, rtol=1e-10, atol=1e-10) and np.allclose(fa, fb, rtol=1e-9, atol=1e-9):
-            return fast
-    except Exception:   # kernels changed or missing: the caller falls back
-        pass
-    return None
-
-
 def _reduced_index(model: RoverModel, full_index: int, what: str) -> int:
     """Reduced coordinate that moves full coordinate ``full_index`` alone (G row = unit)."""
     row = np.asarray(model.coupling[full_index])
@@ -384,8 +217,9 @@ class Simulator:
             dt = float(dt)
         except (TypeError, ValueError):
             raise ValueError(f'Simulator: dt must be a number of seconds, got {dt!r}') from None
-        if not (math.isfinite(dt) and 0.0 < dt <= 0.05):
-            raise ValueError(f'Simulator: dt must be in (0, 0.05] s, got {dt!r}')
+        if not (math.isfinite(dt) and MIN_DT <= dt <= MAX_DT):
+            raise ValueError(f'Simulator: dt must be in [{MIN_DT:g}, {MAX_DT:g}] s (the stable '
+                             f'range, docs/engine.md), got {dt!r}')
         self.dt = dt
         self.gravity = np.array(GRAVITY if gravity is None else gravity, dtype=float)
         if self.gravity.shape != (3,) or not np.all(np.isfinite(self.gravity)):
@@ -404,6 +238,7 @@ class Simulator:
                           shearing_radius=self._rs,
                           deformation_radius=np.array(m.wheel_deformation_radius, dtype=float))
         self._geom2 = {k: np.tile(v, 2) for k, v in self._geom.items()}
+        self._r2 = self._geom2['radius']
         self._width = self._geom['width']
         self._wheel_link = np.array(m.wheel_link_index, dtype=int)
         self._wheel_full = np.array(m.wheel_joint_index, dtype=int)
@@ -423,6 +258,7 @@ class Simulator:
         self._max_speed = np.array([w.max_speed for w in ws], dtype=float)
         self._wheel_speed_limit = _WHEEL_SPEED_FACTOR * self._max_speed + 10.0
         g = float(np.linalg.norm(self.gravity))
+        self._g = g
         self._weight = m.total_mass * g
         self._soilc = PlasticSoilContact(radius=self._r, wheel_mass=np.full(nw, m.total_mass / nw),
                                          friction=math.tan(self.soil.friction_angle),
@@ -444,7 +280,15 @@ class Simulator:
         kin0 = _dyn.forward_kinematics(m, _dyn.state_at_rest(m))
         self._steer_sign = np.array([1.0 if kin0.joint_axes[j + 1][2] >= 0 else -1.0
                                      for j in self._steer_full]) if ns else np.zeros(0)
-        # commands
+        # commands: body-twist limiter (rover file's command_limits), raw/twist mode
+        lim = m.command_limits or {}
+        self._limiter = TwistLimiter(lim.get('linear', AxisLimits()), lim.get('angular', AxisLimits()), dt)
+        self._twist_mode = None
+        self._raw_steering = False
+        self._heading = np.zeros(2)
+        self._retries = 0
+        self._retry_cause = ''
+        self._mobility = MobilityMonitor(dt)
         self._cmd_w = np.zeros(nw)
         self._cmd_s = np.zeros(ns)
         self._f_ext = np.zeros(3)
@@ -452,6 +296,7 @@ class Simulator:
         self._w_bar = float(self._fn_prev.sum()) / nw
         self._empty = np.zeros(0)
         self._slip_eff = np.zeros(nw)
+        self._slip_z = np.zeros(nw)
         self._slip_t = np.zeros(nw)
         self._dir_t = np.zeros(nw)
         self._skid_eff = np.zeros(nw)
@@ -494,10 +339,12 @@ class Simulator:
     def set_wheel_speeds(self, speeds) -> None:
         """Command wheel spin rates (nw,) rad/s (joint rates; clipped to max_speed by the motors)."""
         self._cmd_w = _vector('set_wheel_speeds', speeds, self.nw)
+        self._twist_mode = None
 
     def set_steering(self, angles) -> None:
         """Command steering angles (ns,) rad (clipped to the joint limits by the servos)."""
         self._cmd_s = _vector('set_steering', angles, self.ns)
+        self._raw_steering = True
 
     def set_external_force(self, force) -> None:
         """External force (3,) N on the body (inertial frame, applied at the base centre of mass)."""
@@ -506,33 +353,65 @@ class Simulator:
     def set_body_twist(self, vx: float, wz: float) -> None:
         """Command a body twist: forward speed ``vx`` (m/s), yaw rate ``wz`` (rad/s).
 
-        Skid steer: wheel ``i`` at lateral offset ``y_i`` spins at
-        ``(vx - wz y_i) / r_i``.  Explicit steering: each steered wheel points
-        along its hub velocity ``(vx - wz y, wz x)`` (``x, y`` of its steering
-        axis; turned by 180 deg with reversed spin when that is closer) and
-        spins at ``|v| / r``; unsteered wheels as skid steer.
+        The twist passes the rover's command limits (velocity, acceleration,
+        jerk; :meth:`set_command_limits`, default: the rover file's
+        ``command_limits``) once per step and is mapped to wheel speeds and
+        steering angles through the zero-slip rolling radius ``r_s``
+        (:func:`commands.twist_to_wheels`): at zero slip the rover drives at
+        the commanded speed.  :meth:`set_wheel_speeds` / :meth:`set_steering`
+        bypass the limits.
         """
         v = _vector('set_body_twist', [vx, wz], 2)
-        vx, wz = float(v[0]), float(v[1])
-        x, y = self._wheel_xy[:, 0], self._wheel_xy[:, 1]
-        speeds = (vx - wz * y) / self._r
-        angles = np.zeros(self.ns)
-        if self.model.drive == 'explicit_steering' and self.ns:
-            sx, sy = self._steer_xy[:, 0], self._steer_xy[:, 1]
-            hx, hy = vx - wz * sy, wz * sx
-            ang = np.arctan2(hy, hx)
-            sign = np.ones(self.ns)
-            flip = np.abs(ang) > 0.5 * math.pi
-            ang = np.where(flip, ang - np.copysign(math.pi, ang), ang)
-            sign = np.where(flip, -1.0, 1.0)
-            angles = ang * self._steer_sign
-            for k in range(self.nw):
-                j = self._wheel_steer[k]
-                if j >= 0:
-                    wx, wy = vx - wz * y[k], wz * x[k]
-                    speeds[k] = sign[j] * math.hypot(wx, wy) / self._r[k]
-        self._cmd_w = speeds
-        self._cmd_s = angles
+        if self._twist_mode is None:
+            # from raw wheel commands (or rest): ramp from the measured body twist
+            self._limiter.reset(self._body_twist())
+        self._limiter.set_target(float(v[0]), float(v[1]))
+        self._twist_mode = True
+        self._apply_twist(self._limiter.value)
+
+    def set_command_limits(self, linear: AxisLimits = None, angular: AxisLimits = None) -> None:
+        """Replace the body-twist limits (``commands.AxisLimits`` per axis; ``None`` keeps
+        that axis's limits).  The ramp carries on from its current value."""
+        lin = self._limiter.linear if linear is None else linear
+        ang = self._limiter.angular if angular is None else angular
+        if not (isinstance(lin, AxisLimits) and isinstance(ang, AxisLimits)):
+            raise CommandError('set_command_limits: linear and angular must be AxisLimits')
+        old = self._limiter
+        self._limiter = TwistLimiter(lin, ang, self.dt)
+        self._limiter.value, self._limiter.rate = old.value, old.rate
+        self._limiter.set_target(*old.target)
+
+    @property
+    def command_limits(self) -> dict:
+        """``{'linear': AxisLimits, 'angular': AxisLimits}`` in force."""
+        return {'linear': self._limiter.linear, 'angular': self._limiter.angular}
+
+    @property
+    def commanded_twist(self) -> np.ndarray:
+        """The limited body twist ``(vx m/s, wz rad/s)`` driving the wheels now
+        (zeros under raw wheel commands)."""
+        return self._limiter.value.copy() if self._twist_mode else np.zeros(2)
+
+    def _body_twist(self) -> np.ndarray:
+        """Measured body twist (forward speed in the base frame m/s, yaw rate rad/s)."""
+        st = self._state
+        R = quat_to_matrix(st.base_quaternion)
+        return np.array([float(R[:, 0] @ st.base_linear_velocity), float(st.base_angular_velocity[2])])
+
+    def _apply_twist(self, tw) -> None:
+        # steered wheels point for the ramp's target (held through a stop), and
+        # roll at the ramped twist's hub speed along that heading
+        tgt = self._limiter.target
+        if np.any(tgt != 0.0):
+            self._heading = tgt.copy()
+        elif np.any(tw != 0.0):
+            self._heading = np.array(tw, dtype=float)
+        self._cmd_w, cmd_s = twist_to_wheels(
+            float(tw[0]), float(tw[1]), wheel_xy=self._wheel_xy, rolling_radius=self._rs,
+            drive=self.model.drive, steer_xy=self._steer_xy, wheel_steer=self._wheel_steer,
+            steer_sign=self._steer_sign, heading_twist=self._heading)
+        if not self._raw_steering:
+            self._cmd_s = cmd_s
 
     # ------------------------------------------------------------ set-down
     def reset(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, *,
@@ -555,6 +434,11 @@ class Simulator:
         self._cmd_w = np.zeros(self.nw)
         self._cmd_s = np.zeros(self.ns)
         self._f_ext = np.zeros(3)
+        self._limiter.reset()
+        self._twist_mode = None
+        self._raw_steering = False
+        self._heading = np.zeros(2)
+        self._mobility.reset()
         self._soilc.reset()
         self._set_down(float(v[0]), float(v[1]), float(v[2]))
         if v[3] > 0:
@@ -570,440 +454,175 @@ class Simulator:
         """Replace the terrain (``DEM`` or spec) and set the rover down at its current x, y, yaw.
 
         Takes effect at a step boundary; time, commands and energy carry on;
-        the soil under the wheels is fresh.
+        the soil under the wheels is fresh.  Transactional: the new terrain
+        and the set-down on it are checked (finite state, finite contact
+        forces) before they are adopted; on any exception the simulator is
+        left exactly as it was (terrain, state, soil memory, controllers,
+        time, steps, energy) and the exception is raised again.
         """
         dem = _resolve_terrain(terrain)
-        st = self._state
-        R = quat_to_matrix(st.base_quaternion)
-        yaw = math.atan2(R[1, 0], R[0, 0])
-        old = (self.terrain, self._state.copy(), self._soilc.z_max.copy(), self._soilc.f_max.copy(),
-               self._fn_prev.copy())
-        self.terrain = dem
-        self._soilc.reset()
+        # Everything mutable is deep-copied; the immutable descriptions are shared.
+        memo = {id(self): self}
+        for shared in (self.model, self.soil, self.terrain, dem, self._dynamics):
+            memo[id(shared)] = shared
+        saved = copy.deepcopy(self.__dict__, memo)
         try:
-            self._set_down(float(st.base_position[0]), float(st.base_position[1]), yaw)
-        except SimulationError:
-            self.terrain, self._state, self._soilc.z_max, self._soilc.f_max, self._fn_prev = old
-            self._w_bar = float(self._fn_prev.sum()) / self.nw
+            st = self._state
+            R = quat_to_matrix(st.base_quaternion)
+            yaw = math.atan2(R[1, 0], R[0, 0])
+            self.terrain = dem
+            self._soilc.reset()
+            with np.errstate(all='ignore'):     # overflow is caught below, not warned
+                self._set_down(float(st.base_position[0]), float(st.base_position[1]), yaw)
+                last = self._evaluate(self._state, update=False)[0]
+            st = self._state
+            for name, v in (('position', st.base_position), ('orientation', st.base_quaternion),
+                            ('joint positions', st.q), ('contact forces', last['wc']),
+                            ('normal forces', last['fn'])):
+                if not np.all(np.isfinite(v)):
+                    raise SimulationError(self._steps, self._time,
+                                          f'set_terrain: non-finite {name} after the set-down '
+                                          f'on {dem.source}')
+            # the plane under the wheels must be one a rover can stand on (as scenario
+            # slopes, < 60 deg): a spike under one wheel tips the set-down plane over
+            tilt = math.degrees(math.acos(min(1.0, max(-1.0, float(
+                quat_to_matrix(st.base_quaternion)[2, 2])))))
+            if tilt >= 60.0:
+                raise SimulationError(self._steps, self._time,
+                                      f'set_terrain: the rover would stand tilted by {tilt:.1f} '
+                                      f'deg (>= 60) on {dem.source}')
+            self._last = last
+        except BaseException:
+            self.__dict__.clear()
+            self.__dict__.update(saved)
             raise
-        self._last = self._evaluate(self._state, update=False)[0]
 
+    # ------------------------------------------------------------ stages
     def _set_down(self, x: float, y: float, yaw: float) -> None:
-        m = self.model
-        c, s = math.cos(yaw), math.sin(yaw)
-        p = self._wheel_xy
-        wx = x + c * p[:, 0] - s * p[:, 1]
-        wy = y + s * p[:, 0] + c * p[:, 1]
-        h = self.terrain.height(wx, wy)
-        # least-squares plane z = a + b (x - x0) + c (y - y0) under the wheels
-        A = np.stack([np.ones_like(wx), wx - x, wy - y], axis=1)
-        coef = np.linalg.lstsq(A, h, rcond=None)[0] if self.nw >= 3 else np.array([h.mean(), 0.0, 0.0])
-        n = np.array([-coef[1], -coef[2], 1.0])
-        n /= np.linalg.norm(n)
-        head = np.array([c, s, 0.0])
-        xb = head - head.dot(n) * n
-        xb /= np.linalg.norm(xb)
-        yb = np.cross(n, xb)
-        from terrasim_ros.core.spatial import matrix_to_quat
-        quat = matrix_to_quat(np.stack([xb, yb, n], axis=1))
-        z0 = float(self.terrain.height(x, y)) + 1.0
-        st = _dyn.state_at_rest(m, position=(x, y, z0), quaternion=quat)
-        kin = _dyn.forward_kinematics(m, st)
-        con = wheel_contacts(self.terrain, centres=kin.wheel_centres, headings=kin.wheel_headings,
-                             radius=self._r)
-        nz = np.maximum(con.normal[:, 2], 1e-3)
-        st.base_position[2] -= float(np.min(-con.sinkage / nz))
-        st = self._conform(st)
-        kin = _dyn.forward_kinematics(m, st)
-        con = wheel_contacts(self.terrain, centres=kin.wheel_centres, headings=kin.wheel_headings,
-                             radius=self._r)
-        nz = np.maximum(con.normal[:, 2], 1e-3)
-        st.base_position[2] -= float(np.min(-con.sinkage / nz))
-        self._state = st
-        self._fn_prev = np.full(self.nw, self._weight / self.nw)
-        self._w_bar = float(self._fn_prev.sum()) / self.nw
-        self._slip_eff = np.zeros(self.nw)
-        self._slip_t = np.zeros(self.nw)
-        self._dir_t = np.zeros(self.nw)
-        self._split = False
-        self._skid_eff = np.zeros(self.nw)
-        self._dir_eff = np.zeros(self.nw)
-        self._motors.reset()
-        self._servos.reset(m.coupling[self._steer_full] @ st.q if self.ns else np.zeros(0))
-        cmd_w, cmd_s, f_ext = self._cmd_w, self._cmd_s, self._f_ext
-        clock = (self._time, self._steps, self._energy)
-        self._cmd_w = np.zeros(self.nw)
-        self._f_ext = np.zeros(3)
-        self._hold = np.zeros(self.nw)
-        self._settling = True
-        try:
-            n_max = max(1, int(round(self.settle_time / self.dt)))
-            n_min = max(1, int(round(0.05 / self.dt)))
-            keep = 0.9 ** (self.dt / 0.002)
-            for i in range(n_max):
-                self._advance(settling=True)
-                # the rover is nominally at rest: no slip-sinkage while it settles
-                # (a braked wheel pushed along by the suspension would otherwise
-                # skid, lose normal force and dig itself in)
-                self._slip_eff[:] = 0.0
-                self._skid_eff[:] = 0.0
-                st = self._state
-                st.base_linear_velocity *= keep
-                st.base_angular_velocity *= keep
-                st.qdot *= keep
-                if i >= n_min and max(np.abs(st.base_linear_velocity).max(),
-                                      np.abs(st.base_angular_velocity).max(),
-                                      np.abs(st.qdot).max() if st.qdot.size else 0.0) < 1e-4:
-                    break
-        finally:
-            self._settling = False
-            self._cmd_w, self._cmd_s, self._f_ext = cmd_w, cmd_s, f_ext
-            self._time, self._steps, self._energy = clock
-        st = self._state
-        st.base_linear_velocity[:] = 0.0
-        st.base_angular_velocity[:] = 0.0
-        st.qdot[:] = 0.0
-        # the wheel motors take over the brake's holding torque (integrator preset)
-        self._motors.hold(self._hold)
-        self._servos.reset(m.coupling[self._steer_full] @ st.q if self.ns else np.zeros(0))
-
-    def _passive_coordinates(self):
-        """Reduced indices (k,) of the passive joints (neither wheel nor steering) and
-        their bounds (k,), (k,) from the joint limits of every full joint they move."""
-        m = self.model
-        busy = set(int(i) for i in self._wheel_red) | set(int(i) for i in self._steer_red)
-        idx, lo, hi = [], [], []
-        G = np.asarray(m.coupling)
-        for k in range(m.nq):
-            if k in busy:
-                continue
-            a, b = -np.inf, np.inf
-            for j in np.flatnonzero(G[:, k]):
-                g = float(G[j, k])
-                l, u = float(m.joint_lower[j]) / g, float(m.joint_upper[j]) / g
-                l, u = min(l, u), max(l, u)
-                a, b = max(a, l), min(b, u)
-            idx.append(k)
-            lo.append(a)
-            hi.append(b)
-        return np.array(idx, dtype=int), np.array(lo), np.array(hi)
-
-    def _conform(self, st0: _dyn.RoverState) -> _dyn.RoverState:
-        """Kinematic placement: base height, roll, pitch (yaw kept) and the passive
-        joints such that every wheel just touches the terrain (sinkage 0).
-
-        Least squares (``scipy.optimize.least_squares``, bounded by the joint
-        limits) on the signed sinkages (nw,) m of ``wheel_contacts`` at the
-        forward kinematics, plus weak regularisation rows (1e-3 m/rad) towards
-        the start pose, which keep the problem well posed when the wheels do
-        not determine every unknown.  Starts from ``st0`` (body on the
-        least-squares terrain plane, joints at zero); returns a new state, or
-        ``st0`` itself when the solution is not finite.
-        """
-        from scipy.optimize import least_squares
-        from terrasim_ros.core.spatial import quat_from_rpy, rpy_from_matrix
-        m = self.model
-        pidx, plo, phi = self._passive_coordinates()
-        roll0, pitch0, yaw0 = (float(a) for a in rpy_from_matrix(quat_to_matrix(st0.base_quaternion)))
-        x0 = np.concatenate([[st0.base_position[2], roll0, pitch0], st0.q[pidx]])
-        lo = np.concatenate([[-np.inf, roll0 - 1.0, pitch0 - 1.0], plo])
-        hi = np.concatenate([[np.inf, roll0 + 1.0, pitch0 + 1.0], phi])
-        x0 = np.clip(x0, lo, hi)
-        reg = 1e-3
-
-        def state(x):
-            st = st0.copy()
-            st.base_position[2] = x[0]
-            st.base_quaternion = quat_from_rpy(x[1], x[2], yaw0)
-            st.q[pidx] = x[3:]
-            return st
-
-        def residual(x):
-            kin = _dyn.forward_kinematics(m, state(x))
-            con = wheel_contacts(self.terrain, centres=kin.wheel_centres,
-                                 headings=kin.wheel_headings, radius=self._r)
-            return np.concatenate([con.sinkage, reg * (x[1:] - x0[1:])])
-
-        if not np.all(np.isfinite(residual(x0))):
-            return st0
-        sol = least_squares(residual, x0, bounds=(lo, hi), method='trf', x_scale=1.0,
-                            diff_step=1e-7, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=200)
-        if not np.all(np.isfinite(sol.x)):
-            return st0
-        return state(sol.x)
-
-    # ------------------------------------------------------------ one step
-    def _soil(self, z_eff, v_c, spin, w_bar):
-        """Travel-frame motion (nw rows) and the paper's forces at the sinkages
-        ``z_eff`` (2 nw rows: nominal and perturbed sinkage).
-
-        The forces use the *transient* slip and skid (relaxed toward the
-        instantaneous ones over the contact-patch length, see
-        ``_engine_kernels.commit_kernel``).
-        Returns ``(motion, forces, tangential_forces)``: while the pre-slip state
-        differs from the transient one (static-friction hand-over) the
-        tangential outputs come from a second evaluation at the pre-slip state,
-        the normal force (slip-sinkage) always from the transient slip.
-        """
-        geom = self._geom2
-        mot = _tm.wheel_motion(v_contact=v_c, omega=spin, radius=self._rs,
-                               speed_epsilon=SLIP_SPEED_EPSILON)
-        idx = self._idx2
-        b_eff = self._skid_eff[idx]
-        f = _tm.wheel_soil_forces(sinkage=z_eff, slip=self._slip_eff[idx], skid=b_eff,
-                                  soil=self.soil, mean_normal_force=w_bar,
-                                  direction=self._dir_eff[idx], **geom)
-        ft = f
-        if self._split:
-            ft = _tm.wheel_soil_forces(sinkage=z_eff, slip=self._slip_t[idx], skid=b_eff,
-                                       soil=self.soil, mean_normal_force=w_bar,
-                                       direction=self._dir_t[idx], **geom)
-        return mot, f, ft
-
-    def _preslip(self, info) -> None:
-        """Blend the transient slip/direction of the wheels held by static friction
-        (blend weight ``w < 1``) toward the pre-slip ``s*`` with
-        ``sign(T) lam F_DP(s*, +1) = T``, ``T`` the held tangential force (N):
-        one clipped Newton step per engine step (finite-difference slope)."""
-        w = info['wgt']
-        held = (w < 1.0) & (info['z_eff'] > 0.0) & (info['fn'] > 0.0)
-        if not held.any():
-            return
-        nw = self.nw
-        target = info['stick_raw'][:, 0]
-        sgn = np.where(target >= 0.0, 1.0, -1.0)
-        lam = info['lam']
-        s0 = np.clip(self._slip_t, -0.9, 0.9)
-        ds = 1e-3
-        z2 = np.concatenate([info['z_eff'], info['z_eff']])
-        sl2 = np.concatenate([s0, s0 + ds])
-        sk2 = np.concatenate([self._skid_eff, self._skid_eff])
-        g2 = self._geom2
-        f = _tm.wheel_soil_forces(sinkage=z2, slip=sl2, skid=sk2, soil=self.soil,
-                                  mean_normal_force=self._w_bar,
-                                  direction=np.ones(2 * nw), **g2)
-        dp0 = lam * f.drawbar_pull[:nw]
-        slope = (lam * f.drawbar_pull[nw:] - dp0) / ds
-        # Newton toward lam F_DP(s*) = |T| on the rising branch; past the peak of
-        # F_DP(s) at this sinkage (slope <= 0) step back toward the peak
-        step = np.where(slope > 1e-6, (np.abs(target) - dp0) / np.where(slope > 1e-6, slope, 1.0),
-                        -0.05)
-        s_star = np.clip(s0 + np.clip(step, -0.1, 0.1), -0.9, 0.9)
-        h = np.where(held, 1.0 - w, 0.0)
-        self._slip_t = h * s_star + (1.0 - h) * self._slip_t
-        self._dir_t = h * sgn + (1.0 - h) * self._dir_t
-        self._split = True
+        _setdown.set_down(self, x, y, yaw)
 
     def _evaluate(self, st, *, update: bool):
-        """Everything acting on the rover in state ``st``: a dict of the step's
-        quantities, the generalized forces and the implicit-integration terms."""
-        m = self.model
-        nw = self.nw
-        kin = self._dynamics.kinematics(st)
-        con = wheel_contacts(self.terrain, centres=kin.wheel_centres, headings=kin.wheel_headings,
-                             radius=self._r)
-        frame = con.frame
-        z = con.sinkage
-        sc = self._soilc
-        z_max = sc.z_max
-        # contact-frame wheel velocities, spin rates, and the sinkages of the
-        # force evaluation: the paper's forces depend on the sinkage and the
-        # engine's slip states only, so one evaluation at z_eff and one at the
-        # perturbed sinkage serve the nominal and the five perturbed row sets of
-        # the finite-difference Jacobians (velocity perturbations act through
-        # the plastic damping and the static friction, in the kernel)
-        v_c = np.empty((nw, 3))
-        spin = np.empty(nw)
-        axles = np.empty((nw, 3))
-        z2 = np.empty(2 * nw)
-        _ek.contact_motion_kernel(kin.wheel_velocities, kin.wheel_angular_velocities,
-                                  kin.wheel_rotations, frame, z, z_max, _DZ, v_c, spin, axles, z2)
-        z_eff = z2[:nw]
-        mot, f, ft = self._soil(z2, v_c, spin, self._w_bar)
-        J = self._dynamics.wheel_jacobians()                  # (nw, 6, nv)
-        if not J.flags.c_contiguous:
-            J = np.ascontiguousarray(J)
-        nv = m.nv
-        wc = np.empty((nw, 6))
-        ww = np.empty((nw, 6))
-        parts = np.empty((4, nw))
-        aux = np.empty((3, nw))
-        flags = np.empty((2, nw), dtype=np.bool_)
-        stick = np.empty((nw, 2))
-        U = np.empty((nw, 4, nv))
-        self._C = np.empty((nv, nv))
-        self._Kg = np.empty((nv, nv))
-        nJ = np.empty((nw, nv))
-        Kw = np.empty((nw, nv))
-        _ek.soil_terms_kernel(v_c, spin, z, frame, J, axles, f.normal, ft.drawbar_pull, ft.side,
-                              ft.resistance_moment, ft.overturning_moment, ft.steering_moment,
-                              f.theta1, z_max, sc.f_max,
-                              sc.anchor, self._fn_prev, self._r, self._width, sc.wheel_mass,
-                              self._prm, wc, ww, parts, aux, flags, stick, U, self._C,
-                              self._Kg, nJ, Kw)
-        fdp, fs, fn, mr = parts
-        lam, wgt, speed = aux
-        # actuators (wheel and steering joints are independent coordinates, so
-        # their full joint rates are qdot entries; passive joints get no torque)
-        w_rel = st.qdot[self._wheel_red]
-        tau_w, damp_w = self._motors.torque(self._cmd_w, w_rel, update=update)
-        tau = np.zeros(m.nq)
-        tau[self._wheel_red] = tau_w
-        if self.ns:
-            tau_s, stiff_s, damp_s = self._servos.torque(self._cmd_s, st.q[self._steer_red],
-                                                         st.qdot[self._steer_red], update=update)
-            tau[self._steer_red] = tau_s
-        else:
-            tau_s = stiff_s = damp_s = self._empty
-        # external force at the base centre of mass
-        bw = np.zeros(6)
-        if self._f_ext.any():
-            lever = kin.base_com - st.base_position
-            bw[:3] = self._f_ext
-            bw[3:] = np.cross(lever, self._f_ext)
-        info = dict(kin=kin, con=con, wc=wc, ww=ww, slip=self._slip_eff.copy(),
-                    skid=self._skid_eff.copy(), slip_inst=mot.slip, skid_inst=mot.skid,
-                    dir_inst=mot.direction, speed=speed, fn_load=f.normal[:nw],
-                    fn=fn, fdp=fdp, fs=fs, mr=mr, z=z, z_eff=z_eff, v_c=v_c, tau_w=tau_w,
-                    tau_s=tau_s, w_rel=w_rel, clamped=f.clamped[:nw],
-                    loading=flags[0], released=flags[1], wgt=wgt, lam=lam, stick_raw=stick,
-                    U=U, nJ=nJ, Jn=nJ, Kw=Kw, J=J)
-        D = np.zeros(nv)
-        K = np.zeros(nv)
-        D[self._wheel_dof] = damp_w + _SETTLE_BRAKE if self._settling else damp_w
-        if self.ns:
-            D[self._steer_dof] = damp_s
-            K[self._steer_dof] = stiff_s
-        return info, tau, bw, D, K
+        return _step.evaluate(self, st, update=update)
 
-    def _fail(self, cause: str):
-        raise SimulationError(self._steps + 1, self._time, cause)
+    def _advance(self, *, settling: bool = False, count: bool = True) -> None:
+        _step.advance(self, settling=settling, count=count)
 
-    def _advance(self, *, settling: bool = False) -> None:
-        m = self.model
-        st = self._state
-        dt = self.dt
-        motors_i = self._motors.integral.copy()
-        servo_ref = self._servos.reference.copy()
-        try:
-            info, tau, bw, D, K = self._evaluate(st, update=True)
-            z = info['z']
-            if (z >= self._r).any():
-                k = int(np.flatnonzero(z >= self._r)[0])
-                self._fail(f'sinkage {z[k]:.4g} m of {m.wheels[k].name} reaches the wheel radius '
-                           f'{self._r[k]:.4g} m')
-            ww = info['ww']
-            if not math.isfinite(float(ww.sum()) + float(tau.sum())):
-                self._fail('non-finite wheel-soil wrench or actuator torque')
-            nv = m.nv
-            fgen = np.empty(nv)
-            terms = getattr(self._dynamics, '_terms', None) if self._fast_terms else None
-            if terms is not None:
-                # one-pass dynamics: f = N + J^T N_ae - E assembled in the kernel
-                H, E, J = terms.mass_matrix, terms.bias_forces, info['J']
-                has_f = True
-            else:
-                try:
-                    H, f0 = self._dynamics.mass_and_forces(tau, bw, ww)
-                except (_dyn.DynamicsError, ValueError) as exc:
-                    self._fail(f'dynamics failed: {exc}')
-                fgen[:] = f0
-                E, J = fgen, info['J']
-                has_f = False
-            # linearly implicit (semi-implicit) Euler with the soil's C and K and
-            # the actuator/soil derivatives on the diagonal of the joint block
-            v = st.phidot
-            A = np.empty((nv, nv))
-            Kt = np.empty((nv, nv))
-            v_new = np.empty(nv)
-            if _ek.implicit_kernel(H, self._C, self._Kg, E, tau, bw, ww, J, K, D, v, dt, has_f,
-                                   fgen, A, Kt, v_new):
-                # singular or non-finite system: numpy's solver decides (as before)
-                v_new = v + np.linalg.solve(A, dt * (fgen - dt * (Kt @ v)))
-            # plastic soil, loading -> unloading within the step: a wheel evaluated
-            # on the loading branch whose contact point now rises would keep the
-            # (large, dynamic) loading force for the whole step and be ejected.
-            # Redo the solve with those wheels on the unloading line (stiffness
-            # kappa F / z, its damping) instead of the loading-curve tangent.
-            loading = info['loading']
-            if loading.any():
-                rising = loading & ((info['nJ'] @ v_new) > 0.0)
-                if rising.any():
-                    sc = self._soilc
-                    A2, K2 = A.copy(), Kt.copy()
-                    for k in np.flatnonzero(rising):
-                        ku = sc.kappa * info['fn'][k] / info['z_eff'][k]
-                        cu = 2.0 * sc.zeta * math.sqrt(ku * float(sc.wheel_mass[k]))
-                        outer = np.outer(info['Jn'][k], info['nJ'][k])
-                        dK = ku * outer - np.outer(info['Kw'][k], info['nJ'][k])
-                        K2 += dK
-                        A2 += dt * dt * dK + dt * cu * outer
-                    dv = np.linalg.solve(A2, dt * (fgen - dt * (K2 @ v)))
-                    v_new = v + dv
-            if settling:
-                # torque the wheel motors must hold at rest: the one that zeroes the
-                # wheels' generalized force (static balance of each wheel joint)
-                self._hold = info['tau_w'] - fgen[self._wheel_dof]
-            pos = np.empty(3)
-            quat = np.empty(4)
-            q = np.empty(m.nq)
-            stats = np.empty(4)
-            code = _ek.integrate_kernel(st.base_position, st.base_quaternion, st.q, v_new, dt,
-                                        self._wheel_dof, self._wheel_speed_limit, pos, quat, q,
-                                        stats)
-            if code == 1:
-                self._fail('non-finite velocities')
-            if code == 2:
-                self._fail('non-finite positions')
-            sp, rate, kw, Rz = (float(x) for x in stats)
-            if sp > _MAX_BASE_SPEED:
-                self._fail(f'base speed {sp:.4g} m/s exceeds {_MAX_BASE_SPEED} m/s')
-            if rate > _MAX_BASE_RATE:
-                self._fail(f'base angular rate {rate:.4g} rad/s exceeds {_MAX_BASE_RATE} rad/s')
-            if kw >= 0:
-                k = int(kw)
-                self._fail(f'{m.wheels[k].name} spins at {abs(v_new[self._wheel_dof[k]]):.4g} rad/s, '
-                           f'far past its limit {self._max_speed[k]:.4g} rad/s')
-            if Rz < 0.0:
-                self._fail('base flipped (its z axis points below the horizon)')
-        except SimulationError:
-            self._motors.integral = motors_i
-            self._servos.reference = servo_ref
-            raise
-        # commit
-        con = info['con']
-        sc = self._soilc
-        self._split = bool(_ek.commit_kernel(
-            info['z'], info['z_eff'], info['fn_load'], info['v_c'], info['U'], v_new,
-            info['released'], info['speed'], info['slip_inst'], info['skid_inst'],
-            info['dir_inst'], self._r, self._prm, sc.z_max, sc.f_max, sc.anchor,
-            self._slip_eff, self._skid_eff, self._dir_eff, self._slip_t, self._dir_t,
-            int(self._split)))
-        # pre-slip: while static friction holds a wheel, its transient slip state
-        # tracks the slip at which the paper's drawbar pull carries the held force
-        # (the soil under a held wheel is pre-sheared), so the hand-over to the
-        # paper's forces is continuous (docs/engine.md)
-        self._preslip(info)
-        self._fn_prev = np.array(info['fn'])
-        self._w_bar = float(self._fn_prev.sum()) / self.nw
-        st.base_position = pos
-        st.base_quaternion = quat
-        st.q = q
-        st.base_linear_velocity = v_new[:3]
-        st.base_angular_velocity = v_new[3:6]
-        st.qdot = v_new[6:]
-        self._energy += float(np.sum(np.maximum(info['tau_w'] * info['w_rel'], 0.0))) * dt
-        self._steps += 1
-        self._time = self._steps * dt
-        self._last = info
-
+    # ------------------------------------------------------------ stepping
     def step(self, n: int = 1) -> None:
-        """Advance ``n`` (>= 0) steps of ``dt``.  Raises :class:`SimulationError`
-        (the state stays at the last good step)."""
+        """Advance ``n`` (>= 0) steps of ``dt``.
+
+        A step whose guard fires is retried from the same state in 2, 4, ...
+        substeps (down to ``dt / 2**MAX_SUBSTEP_LEVEL``; counted in
+        :attr:`substep_retries`).  Only if the finest retry fails too does it
+        raise :class:`SimulationError` (naming the step and the cause; the
+        state stays at the last good step)."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise CommandError(f'step: n must be a non-negative integer, got {n!r}')
         for _ in range(int(n)):
+            self._step_once()
+
+    @property
+    def substep_retries(self) -> int:
+        """Steps since construction that needed substeps (guard fired at dt)."""
+        return self._retries
+
+    @property
+    def last_retry(self) -> str:
+        """Cause of the last guard that a substep retry recovered from ('' if none)."""
+        return self._retry_cause
+
+    def _step_once(self) -> None:
+        if self._twist_mode:
+            self._apply_twist(self._limiter.step())
+        saved = self._save()
+        first = None
+        try:
             self._advance()
+            cause = self._overshoot(saved[0])
+            if not cause:
+                self._update_mobility()
+                return
+        except SimulationError as exc:
+            first, cause = exc, exc.cause
+        # retry in substeps: a guard fired (SimulationError), or a wheel jumped
+        # past its motor's speed limit within the step (an explicit, saturated
+        # torque on a light wheel overshooting: accepted at the finest level)
+        dt = self.dt
+        for level in range(1, MAX_SUBSTEP_LEVEL + 1):
+            self._restore(saved)
+            n = 2 ** level
+            try:
+                self._set_dt(dt / n)
+                for _ in range(n):
+                    self._advance(count=False)
+            except SimulationError:
+                continue
+            finally:
+                self._set_dt(dt)
+            if level < MAX_SUBSTEP_LEVEL and first is None and self._overshoot(saved[0]):
+                continue
+            self._steps += 1
+            self._time = self._steps * dt
+            self._retries += 1
+            self._retry_cause = cause
+            self._update_mobility()
+            return
+        self._restore(saved)
+        if first is None:       # every level overshot: keep the plain step
+            self._advance()
+            self._update_mobility()
+            return
+        raise first
+
+    def _overshoot(self, before) -> str:
+        """Cause if a wheel jumped (by more than half its ``max_speed``) to beyond
+        ``1.1 max_speed + 0.1 rad/s`` in the step just taken, else ''."""
+        q0 = before.qdot[self._wheel_red]
+        q1 = self._state.qdot[self._wheel_red]
+        w0, w1 = np.abs(q0), np.abs(q1)
+        bad = (w1 > 1.1 * self._max_speed + 0.1) & (np.abs(q1 - q0) > 0.5 * self._max_speed)
+        if not bad.any():
+            return ''
+        k = int(np.flatnonzero(bad)[0])
+        return (f'{self.model.wheels[k].name} jumped from {w0[k]:.3g} to {w1[k]:.3g} rad/s '
+                f'(limit {self._max_speed[k]:.3g}) in one step')
+
+    def _update_mobility(self) -> None:
+        st = self._state
+        w = st.qdot[self._wheel_red]
+        R = quat_to_matrix(st.base_quaternion)
+        self._mobility.update(commanded_rim_speed=float(np.mean(np.abs(self._cmd_w) * self._rs)),
+                              rim_speed=float(np.mean(np.abs(w) * self._rs)),
+                              body_speed=float(np.linalg.norm(st.base_linear_velocity)),
+                              up_z=float(R[2, 2]))
+
+    def _set_dt(self, dt: float) -> None:
+        """Step size of the next advances (substep retries); s."""
+        self.dt = dt
+        self._prm[0] = dt
+        self._motors.dt = dt
+        self._servos.dt = dt
+
+    def _save(self):
+        """Everything a step changes (restored by :meth:`_restore`)."""
+        sc = self._soilc
+        return (self._state.copy(), self._motors.integral.copy(), self._servos.reference.copy(),
+                sc.z_max.copy(), sc.f_max.copy(), sc.anchor.copy(), self._slip_eff.copy(),
+                self._skid_eff.copy(), self._dir_eff.copy(), self._slip_t.copy(),
+                self._dir_t.copy(), self._slip_z.copy(), self._split, self._fn_prev.copy(),
+                self._w_bar, self._energy, self._last, self._steps, self._time)
+
+    def _restore(self, saved) -> None:
+        sc = self._soilc
+        (st, mi, sr, sc.z_max, sc.f_max, sc.anchor, se, ke, de, stt, dtt, sz, self._split,
+         self._fn_prev, self._w_bar, self._energy, self._last, self._steps, self._time) = saved
+        self._state = st.copy()
+        self._motors.integral = mi.copy()
+        self._servos.reference = sr.copy()
+        sc.z_max, sc.f_max, sc.anchor = sc.z_max.copy(), sc.f_max.copy(), sc.anchor.copy()
+        self._slip_eff, self._skid_eff, self._dir_eff = se.copy(), ke.copy(), de.copy()
+        self._slip_t, self._dir_t, self._slip_z = stt.copy(), dtt.copy(), sz.copy()
+        self._fn_prev = self._fn_prev.copy()
 
     # ------------------------------------------------------------ output
     def snapshot(self) -> Snapshot:
@@ -1035,4 +654,75 @@ class Simulator:
             wheel_speeds=_frozen(qdf[self._wheel_full]), motor_torques=_frozen(info['tau_w']),
             commanded_wheel_speeds=_frozen(self._cmd_w), commanded_steering=_frozen(self._cmd_s),
             steering_names=tuple(m.steering_names), steering_torques=_frozen(info['tau_s']),
-            external_force=_frozen(self._f_ext), energy_used=float(self._energy))
+            external_force=_frozen(self._f_ext), energy_used=float(self._energy),
+            mobility=self._mobility.state)
+
+    # ------------------------------------------------------------ state injection
+    def set_state(self, state: _dyn.RoverState, *, plastic_sinkage=None, wheel_torques=None,
+                  slip=None, skid=None) -> None:
+        """Install a rover state (e.g. from telemetry) at a step boundary (issue 9).
+
+        ``state``: a :class:`RoverState` (base pose, inertial twist, reduced
+        ``q``/``qdot``), finite; the quaternion is normalised.  Time, step
+        count, energy and commands carry on; set the commands that act from
+        now on *before* calling this.  The hidden states are made consistent:
+
+        * steering servo references at the current steering angles;
+        * wheel-motor integrators such that, at the current command and wheel
+          speed, each motor gives ``wheel_torques`` (nw,) N m (e.g. the
+          JointState effort; default 0 = the integrators zeroed);
+        * soil memory ``z_max`` = ``plastic_sinkage`` (nw,) m (default: the
+          geometric sinkage of this state, i.e. on the loading curve), ``F_max``
+          the loading-curve normal force there; static-friction anchors released;
+        * transient slip/skid = ``slip``/``skid`` (nw,) (default: the
+          instantaneous values of this state), travel direction from the motion;
+        * the mean normal force from this state's contact forces.
+
+        Bad input raises :class:`CommandError` and changes nothing.
+        """
+        m, nw = self.model, self.nw
+        shapes = dict(base_position=3, base_quaternion=4, q=m.nq, base_linear_velocity=3,
+                      base_angular_velocity=3, qdot=m.nq)
+        try:
+            arrays = {k: np.array(getattr(state, k), dtype=float).reshape(n) for k, n in shapes.items()}
+        except (AttributeError, TypeError, ValueError) as exc:
+            raise CommandError(f'set_state: state must be a RoverState with shapes {shapes}: {exc}') from None
+        bad = [k for k, a in arrays.items() if not np.all(np.isfinite(a))]
+        if bad or not np.linalg.norm(arrays['base_quaternion']) > 1e-9:
+            raise CommandError(f'set_state: non-finite or zero field(s) {bad or ["base_quaternion"]}')
+        arrays['base_quaternion'] /= np.linalg.norm(arrays['base_quaternion'])
+        extra = {}
+        for name, value in (('plastic_sinkage', plastic_sinkage), ('wheel_torques', wheel_torques),
+                            ('slip', slip), ('skid', skid)):
+            if value is not None:
+                extra[name] = _vector(f'set_state: {name}', value, nw)
+        self._state = _dyn.RoverState(**arrays)
+        st = self._state
+        self._servos.reset(m.coupling[self._steer_full] @ st.q if self.ns else np.zeros(0))
+        mo = self._motors
+        tau = extra.get('wheel_torques', np.zeros(nw))
+        err = np.clip(self._cmd_w, -mo.max_speed, mo.max_speed) - st.qdot[self._wheel_red]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            integral = np.where(mo.ki > 0, (tau - mo.kp * err) / np.where(mo.ki > 0, mo.ki, 1.0), 0.0)
+        mo.integral = np.clip(integral, -mo._i_max, mo._i_max)
+        sc = self._soilc
+        sc.reset()
+        self._split = False
+        self._fn_prev = np.full(nw, self._weight / nw)
+        self._w_bar = float(self._fn_prev.sum()) / nw
+        info = self._evaluate(st, update=False)[0]
+        sc.z_max = np.maximum(extra.get('plastic_sinkage', np.maximum(info['z'], 0.0)), 0.0)
+        self._slip_eff = extra['slip'] if 'slip' in extra else np.array(info['slip_inst'], dtype=float)
+        self._skid_eff = extra['skid'] if 'skid' in extra else np.array(info['skid_inst'], dtype=float)
+        self._dir_eff = np.array(info['dir_inst'], dtype=float)
+        self._slip_t, self._dir_t = self._slip_eff.copy(), self._dir_eff.copy()
+        self._slip_z = np.maximum(self._slip_eff, 0.0)
+        if self._twist_mode:
+            # a ramp in progress continues from the installed state's body twist
+            self._limiter.value, self._limiter.rate = self._body_twist(), np.zeros(2)
+        for _ in range(2):      # F_max and the mean normal force at this state's sinkages
+            info = self._evaluate(st, update=False)[0]
+            sc.f_max = np.where(sc.z_max > 0.0, np.array(info['fn_load'], dtype=float), 0.0)
+            self._fn_prev = np.array(info['fn'], dtype=float)
+            self._w_bar = float(self._fn_prev.sum()) / nw
+        self._last = self._evaluate(st, update=False)[0]
