@@ -17,7 +17,9 @@ max_rtf is quoted as a ratio to it (the node's overhead: ROS publishing,
 pacing, commands).
 
 Needs local-only DDS in the environment (``make bench`` sets it).  The last
-line is exactly ``node cpu_percent_at_rtf1=<x> max_rtf=<y>``.
+line is exactly ``node cpu_percent_at_rtf1=<x> max_rtf=<y>``.  If the
+simulation stopped, or the achieved real-time factor at real_time_factor 1 is
+below 0.9, it prints no figure and exits 1.
 """
 from __future__ import annotations
 
@@ -26,6 +28,9 @@ import os
 import sys
 import time
 from pathlib import Path
+
+#: Smallest achieved real-time factor at real_time_factor 1 for the CPU figure to count.
+MIN_RTF = 0.9
 
 
 def _engine_rtf(seconds: float) -> float:
@@ -81,10 +86,21 @@ def main(argv=None) -> int:
         cpu1, rtf1 = measure(args.seconds)
         print(f'node at real_time_factor 1: cpu {cpu1:.1f} % of one core, achieved '
               f'real-time factor {rtf1:.3f}', flush=True)
+        if rtf1 < MIN_RTF:
+            # a stopped simulation (SimulationError) or a node that cannot keep up:
+            # its CPU figure would describe something else than a running simulation
+            print(f'bench/node.py: achieved real-time factor {rtf1:.3f} < {MIN_RTF} at '
+                  f'real_time_factor 1 (simulation stopped or too slow); no figure printed',
+                  file=sys.stderr)
+            return 1
         res = probe.set_parameters({'real_time_factor': 0.0})[0]
         if not res.successful:
             raise RuntimeError(f'cannot set real_time_factor 0: {res.reason}')
         cpu0, rtf0 = measure(args.seconds / 2)
+        if not rtf0 > MIN_RTF:
+            print(f'bench/node.py: achieved real-time factor {rtf0:.3f} at real_time_factor 0 '
+                  f'(simulation stopped); no figure printed', file=sys.stderr)
+            return 1
         print(f'node at real_time_factor 0: cpu {cpu0:.1f} % of one core, achieved '
               f'real-time factor {rtf0:.3f} = {rtf0 / engine_rtf:.2f} x the engine alone',
               flush=True)

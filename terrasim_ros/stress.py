@@ -1,0 +1,148 @@
+"""Random teleop-like drives for stress-testing the engine (no ROS).
+
+:func:`random_drive` draws one seeded drive as a user at a joystick makes
+them: a rover, a soil, a terrain (flat, rough, or a slope up to 25 deg
+facing up, down or across it), and a command schedule of segments held 1-4 s
+(stops, forward, reverse, turns in place, arcs, reversals), sent either as a
+body twist (through the rover's command limits) or as raw wheel-speed
+arrays (steps), with command gaps (the node stops the rover when cmd_vel
+times out, then the commands resume).  :func:`run_drive` runs it headless
+and measures what bench/stress.py and test/test_engine_stress.py report.
+
+Units: SI.  Everything is deterministic given the seed.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from terrasim_ros.core.commands import twist_to_wheels
+from terrasim_ros.core.engine import SimulationError, Simulator
+
+__all__ = ['ROVERS', 'SOILS', 'Drive', 'DriveResult', 'random_drive', 'run_drive']
+
+ROVERS = ('el_dorado_ii', 'rocker_bogie_6w')
+SOILS = ('toyoura_flat', 'toyoura_slope', 'dry_sand_lll', 'hit_lss1', 'lunar_regolith')
+_SPEED = {'el_dorado_ii': (0.25, 0.6), 'rocker_bogie_6w': (0.12, 0.4)}   # |vx| m/s, |wz| rad/s
+
+
+@dataclass
+class Drive:
+    """One drive: ``segments`` is a list of ``(t_end s, vx m/s, wz rad/s, raw bool)``."""
+    seed: int
+    rover: str
+    soil: str
+    terrain: str
+    yaw: float
+    segments: list = field(default_factory=list)
+
+
+@dataclass
+class DriveResult:
+    """What one drive showed (see :func:`run_drive`)."""
+    drive: Drive
+    failed: str = ''               # SimulationError message, '' if none
+    nonfinite: int = 0             # snapshots with a non-finite field
+    dropouts: int = 0              # single-step F_N dropouts with sinkage present
+    max_fn_over_static: float = 0.0    # flat terrain, body-twist commands only
+    max_stop_sinkage_jump_mm: float = 0.0  # flat terrain: sinkage change over a stop
+    max_wheel_speed_over_limit: float = 0.0  # max |w| / max_speed
+    substep_retries: int = 0
+    sim_time: float = 0.0
+    mobility: dict = field(default_factory=dict)
+
+
+def random_drive(seed: int, *, duration: float = 20.0) -> Drive:
+    """A seeded random drive of ``duration`` s (see the module docstring)."""
+    rng = np.random.default_rng(seed)
+    rover = ROVERS[int(rng.integers(len(ROVERS)))]
+    soil = SOILS[int(rng.integers(len(SOILS)))]
+    kind = rng.choice(['flat', 'rough', 'slope'], p=[0.3, 0.3, 0.4])
+    yaw = float(rng.uniform(-math.pi, math.pi))
+    if kind == 'flat':
+        terrain = 'flat'
+    elif kind == 'rough':
+        terrain = f'random:{int(rng.integers(0, 20))}'
+    else:
+        terrain = f'slope:{float(rng.uniform(2.0, 25.0)):.1f}'
+        yaw = float(rng.choice([0.0, math.pi, 0.5 * math.pi, -0.5 * math.pi])) + float(rng.normal(0, 0.2))
+    vmax, wmax = _SPEED[rover]
+    t = 0.0
+    segs = []
+    raw = bool(rng.random() < 0.3)
+    while t < duration:
+        t = min(duration, t + float(rng.uniform(1.0, 4.0)))
+        kind = rng.choice(['stop', 'forward', 'reverse', 'turn', 'arc', 'gap'],
+                          p=[0.2, 0.25, 0.15, 0.15, 0.15, 0.1])
+        vx = {'stop': 0.0, 'gap': 0.0, 'forward': rng.uniform(0.3, 1.0) * vmax,
+              'reverse': -rng.uniform(0.3, 1.0) * vmax, 'turn': 0.0,
+              'arc': rng.uniform(-1.0, 1.0) * vmax}[kind]
+        wz = {'turn': rng.uniform(-1.0, 1.0) * wmax, 'arc': rng.uniform(-1.0, 1.0) * wmax}.get(kind, 0.0)
+        segs.append((t, float(vx), float(wz), raw))
+    return Drive(seed=seed, rover=rover, soil=soil, terrain=terrain, yaw=yaw, segments=segs)
+
+
+def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
+    """Run ``drive`` headless.  ``record`` (optional callable) gets every snapshot."""
+    kw = {} if dt is None else {'dt': dt}
+    sim = Simulator(drive.rover, drive.soil, drive.terrain, **kw)
+    sim.reset(0.5, 0.5, drive.yaw)
+    res = DriveResult(drive=drive)
+    s0 = sim.snapshot()
+    static = np.maximum(s0.normal_forces, 1e-9)
+    flat = drive.terrain == 'flat'
+    max_speed = np.array([w.max_speed for w in sim.model.wheels])
+    hist = []          # (fn, sinkage) of the last 3 steps, for dropout detection
+    stop_ref = None    # sinkage just before a stop on flat ground, and the stop's end time
+    prev_cmd = None
+    counts = {}
+    try:
+        for (t_end, vx, wz, raw) in drive.segments:
+            if raw:
+                w, a = twist_to_wheels(vx, wz, wheel_xy=sim._wheel_xy, rolling_radius=sim._rs,
+                                       drive=sim.model.drive, steer_xy=sim._steer_xy,
+                                       wheel_steer=sim._wheel_steer, steer_sign=sim._steer_sign)
+                sim.set_wheel_speeds(w)
+                if sim.ns:
+                    sim.set_steering(a)
+            else:
+                sim.set_body_twist(vx, wz)
+            moving_before = prev_cmd is not None and (prev_cmd[0] != 0.0 or prev_cmd[1] != 0.0)
+            if flat and moving_before and vx == 0.0 and wz == 0.0:
+                stop_ref = (sim.snapshot().sinkage.copy(), min(t_end, sim.time + 2.0))
+            prev_cmd = (vx, wz)
+            while sim.time < t_end - 1e-9:
+                sim.step(1)
+                s = sim.snapshot()
+                if record is not None:
+                    record(s)
+                fields = (s.base_position, s.base_linear_velocity, s.normal_forces, s.sinkage,
+                          s.wheel_speeds, s.wheel_wrenches)
+                if not all(np.all(np.isfinite(f)) for f in fields):
+                    res.nonfinite += 1
+                counts[s.mobility] = counts.get(s.mobility, 0) + 1
+                hist.append((s.normal_forces.copy(), s.sinkage.copy()))
+                if len(hist) > 3:
+                    hist.pop(0)
+                if len(hist) == 3:
+                    (fa, _), (fb, zb), (fc, _) = hist
+                    drop = (fb == 0.0) & (fa > 0.25 * static) & (fc > 0.25 * static) & (zb > 0.0)
+                    res.dropouts += int(drop.sum())
+                if flat and not raw:
+                    res.max_fn_over_static = max(res.max_fn_over_static,
+                                                 float((s.normal_forces / static).max()))
+                res.max_wheel_speed_over_limit = max(res.max_wheel_speed_over_limit,
+                                                     float((np.abs(s.wheel_speeds) / max_speed).max()))
+                if stop_ref is not None:
+                    jump = float(np.abs(s.sinkage - stop_ref[0]).max()) * 1e3
+                    res.max_stop_sinkage_jump_mm = max(res.max_stop_sinkage_jump_mm, jump)
+                    if s.time >= stop_ref[1] - 1e-9:
+                        stop_ref = None
+    except SimulationError as exc:
+        res.failed = str(exc)
+    res.sim_time = sim.time
+    res.substep_retries = sim.substep_retries
+    res.mobility = counts
+    return res
