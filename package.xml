@@ -28,6 +28,9 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- terrasim analyze: rosbag2 reading (rosbags, pip) and Parquet tables (pyarrow) -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-pyarrow</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

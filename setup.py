@@ -27,7 +27,7 @@ setup(
         *_tree('config'),
         *_tree('launch'),
     ],
-    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'mcap'],
+    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'mcap', 'rosbags', 'pyarrow'],
     zip_safe=True,
     maintainer='terrasim_ros developers',
     maintainer_email='terrasim@example.com',

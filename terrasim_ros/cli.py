@@ -10,7 +10,8 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ('rovers', 'wheel', 'run', 'experiment', 'plot', 'demo')
+COMMANDS = ('rovers', 'wheel', 'run', 'experiment', 'plot', 'demo', 'analyze', 'identify',
+            'replay')
 
 
 def build_parser() -> argparse.ArgumentParser:

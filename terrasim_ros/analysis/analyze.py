@@ -215,9 +215,10 @@ def analyze_bag(path, *, out_dir=None, topic_map=None, rover=None, terrain=None,
         model = resolve_rover(bag, tmap, rover)
         if topic_map is None:
             tmap = default_map(bag.topics, model.wheel_names)
-        first_js = _first(bag, tmap.joint_states) if tmap.joint_states in bag.topics else None
-        check_map(tmap, bag.topics, model,
-                  None if first_js is None else list(first_js.name))
+        check_map(tmap, bag.topics, model)          # topics and types first
+        first_js = _first(bag, tmap.joint_states)
+        if first_js is not None:
+            check_map(tmap, bag.topics, model, list(first_js.name))
         dem, terrain_desc = resolve_terrain(bag, tmap, terrain)
         proc = ChunkProcessor(model, dem=dem, normal=normal, mass=tmap.mass)
         asm = SampleAssembler(model, tmap)
@@ -234,7 +235,8 @@ def analyze_bag(path, *, out_dir=None, topic_map=None, rover=None, terrain=None,
                     rows = proc.process(asm.take())
                     if tab:
                         tab.write(rows)
-            asm.flush_frame(None)
+            if not bag.stream_error:
+                asm.flush_frame(None)   # a torn stream's last stamp may be partial: dropped
             samples = asm.take()
             if samples is not None:
                 rows = proc.process(samples)

@@ -67,6 +67,8 @@ class Bag:
     start_ns: int | None
     end_ns: int | None
     damaged: str = ''
+    #: True once a stream ended at a read error (its last stamp may be torn)
+    stream_error: bool = False
     _kind: str = 'rosbags'
     _files: list = field(default_factory=list)
     _tmp: str | None = None
@@ -119,6 +121,7 @@ class Bag:
         except Exception as exc:  # noqa: BLE001 - any decoding/storage error is damage
             where = f'after {n} messages (t = {last * 1e-9:.3f} s)' if last is not None else \
                 'before the first message'
+            self.stream_error = True
             self.warn(f'read error {where}: {type(exc).__name__}: {exc}')
 
     def _mcap_raw(self, wanted):
@@ -147,6 +150,7 @@ class Bag:
             except Exception as exc:  # noqa: BLE001
                 where = f'after {n} messages (t = {last * 1e-9:.3f} s)' if last is not None \
                     else 'before the first message'
+                self.stream_error = True
                 self.warn(f'{file.name} is truncated or damaged {where}: '
                           f'{type(exc).__name__}: {exc}')
                 return
