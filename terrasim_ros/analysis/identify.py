@@ -352,8 +352,8 @@ def _fit(points, geometry, base, names, sigma, quantities, starts=6):
     # covariance of the relative parameters p_i / |p_i| through the SVD of the
     # scaled Jacobian: no truncation, a null direction gives a huge variance
     _, sv, Vt = np.linalg.svd(Js, full_matrices=False)
-    inv2 = np.where(sv > sv[0] * 1e-300, 1.0 / np.maximum(sv, 1e-300) ** 2, 1e300) \
-        if sv.size and sv[0] > 0 else np.full(p, 1e300)
+    with np.errstate(over='ignore', divide='ignore'):
+        inv2 = np.minimum(1.0 / np.maximum(sv, 1e-150) ** 2, 1e300)
     cov_rel = s2 * (Vt.T * inv2) @ Vt
     d = np.sqrt(np.maximum(np.diag(cov_rel), 0.0))
     se = d * scale
