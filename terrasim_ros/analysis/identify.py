@@ -368,6 +368,15 @@ def identify(points: Points, geometry: WheelGeometry, soil_init: Soil, fit, *,
              max_rel_se: float = 0.25, starts: int = 6) -> Identification:
     """Bounded least squares of ``fit`` parameters (see the module docstring)."""
     names = _resolve_names(fit)
+    notes = []
+    # the model clamps the entry angle at 60 deg: deeper points carry no
+    # information on the parameters (zero gradients) and are left out
+    z_valid = geometry.radius * (1.0 - math.cos(_tm.DEFAULT_MAX_ENTRY_ANGLE))
+    deep = ~(points.sinkage <= z_valid) | ~(points.sinkage > 0)
+    if deep.any():
+        notes.append(f'{int(deep.sum())} of {len(points)} points left out: sinkage outside '
+                     f'(0, {z_valid:.4g}] m, where the model clamps the entry angle at 60 deg')
+        points = points.subset(~deep)
     if len(points) < len(names) + 1:
         raise IdentifyError(f'{len(points)} data points cannot determine {len(names)} '
                             f'parameters (need more points than parameters)')
@@ -379,7 +388,6 @@ def identify(points: Points, geometry: WheelGeometry, soil_init: Soil, fit, *,
                for n in FIT_NAMES}
     active = list(names)
     undetermined = []
-    notes = []
     while True:
         sol, nat, se, corr, cond = _fit(points, geometry, base, active, sigma, quantities,
                                         starts)
