@@ -73,6 +73,7 @@ class Bag:
     _files: list = field(default_factory=list)
     _tmp: str | None = None
     _warned: bool = False
+    _reader: object = None
 
     @property
     def message_count(self) -> int | None:
@@ -104,18 +105,17 @@ class Bag:
             yield from self._rosbags(wanted)
 
     def _rosbags(self, wanted):
-        from rosbags.highlevel import AnyReader
-        path = Path(self._tmp) if self._tmp else self.path
+        reader = self._reader
         n = 0
         last = None
         try:
-            with AnyReader([path], default_typestore=typestore()) as reader:
-                conns = [c for c in reader.connections if c.topic in wanted]
-                for conn, t_ns, raw in reader.messages(connections=conns):
-                    msg = reader.deserialize(raw, conn.msgtype)
-                    n += 1
-                    last = t_ns
-                    yield conn.topic, int(t_ns), msg
+            conns = [c for c in reader.connections if c.topic in wanted]
+            deser = reader.deserialize
+            for conn, t_ns, raw in reader.messages(connections=conns):
+                msg = deser(raw, conn.msgtype)
+                n += 1
+                last = t_ns
+                yield conn.topic, int(t_ns), msg
         except GeneratorExit:
             raise
         except Exception as exc:  # noqa: BLE001 - any decoding/storage error is damage
@@ -156,6 +156,12 @@ class Bag:
                 return
 
     def close(self) -> None:
+        if self._reader is not None:
+            try:
+                self._reader.close()
+            except Exception:  # noqa: BLE001
+                pass
+            self._reader = None
         if self._tmp:
             shutil.rmtree(self._tmp, ignore_errors=True)
             self._tmp = None
@@ -224,16 +230,23 @@ def open_bag(path) -> Bag:
 
 
 def _open_rosbags(p: Path, files) -> Bag:
+    """One AnyReader, kept open for the Bag's life (opening parses metadata and
+    definitions: costly, so it is done once)."""
     from rosbags.highlevel import AnyReader
-    with AnyReader([p], default_typestore=typestore()) as reader:
+    reader = AnyReader([p], default_typestore=typestore())
+    reader.open()
+    try:
         topics = {c.topic: c.msgtype for c in reader.connections}
         counts: dict = {}
         for c in reader.connections:
             counts[c.topic] = counts.get(c.topic, 0) + int(c.msgcount)
         start = int(reader.start_time) if reader.message_count else None
         end = int(reader.end_time) if reader.message_count else None
+    except Exception:
+        reader.close()
+        raise
     return Bag(path=p, topics=topics, counts=counts, start_ns=start, end_ns=end,
-               _files=list(files))
+               _files=list(files), _reader=reader)
 
 
 def _open_mcap_raw(p: Path, files) -> Bag:
