@@ -166,14 +166,15 @@ def load_csv(path) -> Points:
 
 
 def points_from_bag(bag, *, rover=None, topic_map=None, terrain=None, window=1.0,
-                    max_slip_std=0.02) -> Points:
+                    max_slip_std=0.02, t_min=0.0) -> Points:
     """Steady points from a bag: per wheel, the means over ``window``-s windows
-    in which the wheel is in contact, driven, and its slip's std <= max_slip_std."""
+    (from ``t_min`` s after the first sample) in which the wheel is in contact,
+    driven, and its slip's std <= max_slip_std."""
     from terrasim_ros.analysis.analyze import analyze_bag
     res = analyze_bag(bag, topic_map=topic_map, rover=rover, terrain=terrain, progress=False)
     s = res.series
     t = s['t']
-    edges = np.arange(t[0], t[-1] + window, window)
+    edges = np.arange(t[0] + t_min, t[-1] + window, window)
     fn_all = np.stack([s[f'fn_{w}'] for w in res.wheel_names], axis=1)
     out = {c: [] for c in ('slip', 'sinkage', 'F_N', 'F_DP', 'M_R', 'skid', 'F_S', 'W_bar')}
     for a, b in zip(edges[:-1], edges[1:]):
