@@ -25,7 +25,6 @@ Usage: python bench/cmu_data.py all_grouser_data.mat > docs/data/cmu_grouser_ste
 import math
 import sys
 
-import numpy as np
 import scipy.io as sio
 
 HEADER = """# Steady single-wheel test-bed points, grousered K10-mini wheel (r = 0.058 m, b = 0.05 m,

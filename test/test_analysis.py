@@ -2,7 +2,6 @@
 (sqlite3, written by rosbags), damaged bags, wrong maps, tables and report."""
 import shutil
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,8 +14,8 @@ pa_parquet = pytest.importorskip('pyarrow.parquet')
 from rclpy.serialization import serialize_message  # noqa: E402
 
 from terrasim_ros import ros_messages as rm  # noqa: E402
-from terrasim_ros.analysis.analyze import analyze, analyze_bag, dem_from_marker  # noqa: E402
-from terrasim_ros.analysis.reader import BagDamageWarning, open_bag, typestore  # noqa: E402
+from terrasim_ros.analysis.analyze import analyze_bag, dem_from_marker  # noqa: E402
+from terrasim_ros.analysis.reader import BagDamageWarning, typestore  # noqa: E402
 from terrasim_ros.analysis.topicmap import TopicMapError  # noqa: E402
 from terrasim_ros.core.engine import Simulator  # noqa: E402
 from terrasim_ros.core.rover import load_rover  # noqa: E402

@@ -14,7 +14,6 @@ from terrasim_ros.core.soil import load_soil
 
 TRUTH = 'toyoura_flat'
 FIT = ['K_s', 'n0', 'n1', 'c', 'phi', 'k']
-KEYS = {'c': 'cohesion', 'phi': 'friction_angle_deg'}
 
 
 def _geometry():

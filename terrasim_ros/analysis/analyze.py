@@ -30,7 +30,7 @@ import numpy as np
 
 from terrasim_ros.analysis.metrics import ChunkProcessor, SampleAssembler
 from terrasim_ros.analysis.reader import open_bag
-from terrasim_ros.analysis.topicmap import (TopicMapError, check_map, default_map, load_map)
+from terrasim_ros.analysis.topicmap import check_map, default_map, load_map
 
 __all__ = ['BagAnalysis', 'analyze_bag', 'analyze', 'resolve_rover', 'resolve_terrain',
            'dem_from_marker', 'bag_name']

@@ -450,7 +450,8 @@ class ChunkProcessor:
                          'skid_mean_abs': pick('skid', S.mean),
                          'sinkage_mean': pick('sinkage', S.mean),
                          'sinkage_peak': pick('sinkage', S.peak),
-                         'normal_mean': pick('fn', S.mean), 'drawbar_pull_mean': pick('fdp', S.mean),
+                         'normal_mean': pick('fn', S.mean),
+                         'drawbar_pull_mean': pick('fdp', S.mean),
                          'resistance_moment_mean': pick('mr', S.mean),
                          'slip_minus_published_max': pick('slip_err_pub', S.peak),
                          'wheel_speed_rms_error': None}

@@ -69,7 +69,7 @@ def figures(results) -> list:
     ax.set_title('Forward speed (base frame) and command')
     out.append(('Speed and command tracking', _png(fig)))
 
-    panels = [('slip', 'Slip ratio (instantaneous, r_s)', '-'),
+    panels = [('slip', 'Slip ratio (instantaneous, r_s)', 'slip (-)'),
               ('skid', 'Skid angle', 'rad'), ('sinkage', 'Sinkage (recorded)', 'm'),
               ('fdp', 'Drawbar pull F_DP', 'N'), ('fn', 'Normal force F_N', 'N'),
               ('mr', 'Resistance moment M_R', 'N m')]
