@@ -12,13 +12,14 @@ F/T force N(0, 1 N) and moment N(0, 0.05 N m) on every wheel wrench, sinkage
 N(0, 1 mm), wheel encoders quantised to 4096 counts/rev (rates from the
 quantised positions).  ``terrasim identify``'s bag reader takes the steady
 windows (from SETTLE s on) and fits K_s, n0, n1, c, phi, k from a start soil =
-the truth with those six moved (K_s x 0.5, n0 x 1.3, n1 + 0.3, c x 2 + 200 Pa,
+the truth with those six moved (K_s x 0.7, n0 x 1.3, n1 + 0.3, c x 2 + 200 Pa,
 phi - 5 deg, k x 1.8); the others are at their true values.
 
 Printed: identified vs true per soil, an identifiability table (which
 parameters the drawbar-pull set, the slope set and both determine), and a
 replay check: a rough-terrain run (random:1, toyoura_flat truth) replayed with
-the nominal (start) soil and with the soil identified from both sets.
+the nominal (start) soil and with the soil identified from both sets; the
+errors are RMS position errors over the span both replays cover.
 Relative errors of parameters whose truth is 0 (n1 of the Bekker soils) are
 absolute.  Targets (issue 14): identifiable parameters within 10 %; the
 identified soil's replay error at most half the nominal's.
@@ -109,7 +110,7 @@ def moved_start(truth_path, tmp):
     ks = truth.k_phi + truth.k_c / 0.11
     d.pop('k_c', None)
     d.pop('k_phi', None)
-    d.update(name=f'{truth.name}_start', K_s=0.5 * ks, n0=1.3 * truth.n0, n1=truth.n1 + 0.3,
+    d.update(name=f'{truth.name}_start', K_s=0.7 * ks, n0=1.3 * truth.n0, n1=truth.n1 + 0.3,
              cohesion=2 * truth.cohesion + 200.0,
              friction_angle_deg=math.degrees(truth.friction_angle) - 5.0, k=1.8 * truth.k)
     p = Path(tmp) / f'{truth.name}_start.yaml'
@@ -203,13 +204,18 @@ def main():
             return (0.1, 0.15 * math.sin(0.5 * t))
         bag = record(tmp / 'rough', rover, load_soil(name), terrain_from_spec(rough), rng=rng,
                      duration=8.0, twist=drive, noise=False)
-        errs = {}
+        reps = {}
         for label, s in (('nominal', start), ('identified', load_soil(ident))):
-            r = replay_bag(bag, terrain=rough, soil=s, out_dir=None)
-            errs[label] = r.metrics['rms_position_error']
-            print(f'replay {label} soil: RMS position error {errs[label]:.4f} m, final '
-                  f'{r.metrics["final_position_error"]:.4f} m over '
-                  f'{r.metrics["distance_recorded"]:.3f} m'
+            reps[label] = replay_bag(bag, terrain=rough, soil=s, out_dir=None)
+        # RMS position error over the span both replays cover (a replay that
+        # fails, e.g. a wheel sinking to its radius in a too-soft soil, is shorter)
+        span = min(len(r.position_error) for r in reps.values())
+        errs = {}
+        for label, r in reps.items():
+            errs[label] = float(np.sqrt(np.mean(r.position_error[:span] ** 2)))
+            print(f'replay {label} soil: RMS position error {errs[label]:.4f} m over the first '
+                  f'{r.t[span - 1]:.2f} s; final {r.metrics["final_position_error"]:.4f} m '
+                  f'after {r.metrics["distance_recorded"]:.3f} m'
                   + (f' (stopped: {r.error})' if r.error else ''))
         print(f'wall time {time.perf_counter() - t_start:.0f} s')
         if n_identified == 0:

@@ -48,6 +48,8 @@ FIT_NAMES = ('K_s', 'n0', 'n1', 'cohesion', 'friction_angle_deg', 'k', 'k_y', 'c
              'c_P3', 'c_M')
 ALIASES = {'c': 'cohesion', 'phi': 'friction_angle_deg'}
 _LOG = {'K_s', 'k', 'k_y'}
+#: parameters whose value may physically be 0
+_ZERO_OK = {'cohesion', 'n1', 'c_P1', 'c_P2', 'c_P3', 'c_M'}
 _BOUNDS = {'K_s': (1e2, 1e9), 'n0': (0.05, 3.0), 'n1': (-1.0, 3.0), 'cohesion': (0.0, 1e5),
            'friction_angle_deg': (5.0, 60.0), 'k': (1e-4, 0.5), 'k_y': (1e-4, 0.5),
            'c_P1': (-0.9, 2.0), 'c_P2': (-0.9, 0.9), 'c_P3': (-0.95, 0.95),
@@ -392,18 +394,29 @@ def identify(points: Points, geometry: WheelGeometry, soil_init: Soil, fit, *,
     while True:
         sol, nat, se, corr, cond = _fit(points, geometry, base, active, sigma, quantities,
                                         starts)
-        # relative to the value; to the start value for a value fitted to ~0
+        # relative to the value; for a parameter that may physically be 0 and was
+        # fitted to ~0 (a negligible cohesion), relative to its start value
         start = np.abs(np.array([initial[n] for n in active]))
-        ref = np.where(np.abs(nat) > 0.1 * start, np.abs(nat), start)
+        zero_ok = np.array([n in _ZERO_OK for n in active])
+        ref = np.where(zero_ok & (np.abs(nat) < 0.1 * start), start, np.abs(nat))
         rel = np.where(ref > 0, se / np.where(ref > 0, ref, 1.0), np.inf)
+        # a parameter driven onto a bound is not determined by the data (except
+        # a cohesion of 0, a physical value judged by its standard error)
+        for i, n in enumerate(active):
+            b0, b1 = _BOUNDS[n]
+            at = (abs(nat[i] - b0) <= 1e-6 * max(abs(b0), 1e-12) or
+                  abs(nat[i] - b1) <= 1e-6 * max(abs(b1), 1e-12))
+            if at and not (n in _ZERO_OK and b0 == 0.0 and nat[i] <= 1e-9):
+                rel[i] = np.inf
         bad = [i for i in range(len(active)) if not np.isfinite(rel[i]) or rel[i] > max_rel_se]
         if not bad:
             break
         worst = max(bad, key=lambda i: rel[i] if np.isfinite(rel[i]) else math.inf)
         name = active[worst]
-        notes.append(f'{name}: not determined by this data (relative standard error '
-                     f'{rel[worst]:.3g} > {max_rel_se:g} with {", ".join(active)} fitted); '
-                     f'kept at its start value {initial[name]:.6g}')
+        why = (f'relative standard error {rel[worst]:.3g} > {max_rel_se:g}'
+               if np.isfinite(rel[worst]) else 'driven onto a bound or no influence')
+        notes.append(f'{name}: not determined by this data ({why} with {", ".join(active)} '
+                     f'fitted); kept at its start value {initial[name]:.6g}')
         undetermined.append(name)
         active.pop(worst)
         if not active:
