@@ -75,6 +75,10 @@ def test_offline_slip_equals_the_engines_instantaneous_slip(sim_run, tmp_path):
     np.testing.assert_allclose(slip, sim_run['inst'], rtol=0, atol=1e-6)
     # the run is not trivial: wheels slip by different amounts while turning
     assert np.ptp(sim_run['inst'][-10:], axis=1).max() > 0.01
+    # energy from recorded efforts x rates at 20 Hz vs the engine's every-step integral
+    e_engine = sim_run['snaps'][-1].energy_used
+    assert e_engine > 1.0
+    assert res.metrics['energy'] == pytest.approx(e_engine, rel=0.1)
 
 
 def test_published_transient_slip_lags_the_instantaneous_one(sim_run):
