@@ -39,7 +39,7 @@ def sim_run(tmp_path_factory):
     sim = Simulator(rover, load_soil('toyoura_flat'), dem)
     sim.reset(0.0, 0.0, 0.3)
     bag = tmp_path_factory.mktemp('analysis') / 'drive'
-    snaps, inst = [], []
+    snaps, inst, states = [], [], []
     with BagWriter(bag, chunk_size=8192) as w:
         rm.add_topics(w, [s for s in rm.topic_table(rover.wheel_names, include_tf=False)
                           if s.name != rm.DIAGNOSTICS])
@@ -52,11 +52,33 @@ def sim_run(tmp_path_factory):
             w.write_message(rm.CMD_VEL, rm.twist_message(*cmd), t_ns)
             for topic, msg in rm.snapshot_messages(snap):
                 w.write_message(topic, msg, t_ns)
+            state = sim.state
+            states.append(state)
             sim.step(1)
-            inst.append(np.array(sim._last['slip_inst']))
+            last = getattr(sim, '_last', None)
+            if isinstance(last, dict) and 'slip_inst' in last:
+                inst.append(np.array(last['slip_inst']))       # the engine's own value
+            else:   # engine internals renamed: the same definition from the public core API
+                inst.append(_instantaneous_slip(rover, dem, state))
             sim.step(STEPS_PER_TICK - 1)
             snaps.append(snap)
-    return {'bag': bag, 'rover': rover, 'dem': dem, 'snaps': snaps, 'inst': np.array(inst)}
+    return {'bag': bag, 'rover': rover, 'dem': dem, 'snaps': snaps, 'inst': np.array(inst),
+            'states': states, 'internal': isinstance(getattr(sim, '_last', None), dict)}
+
+
+def _instantaneous_slip(rover, dem, state):
+    """engine.py step 3 through the public core functions (docs/analysis.md)."""
+    from terrasim_ros.core import contact, dynamics, terramechanics
+    from terrasim_ros.core.engine import SLIP_SPEED_EPSILON
+    kin = dynamics.forward_kinematics(rover, state)
+    con = contact.wheel_contacts(dem, centres=kin.wheel_centres,
+                                 headings=kin.wheel_rotations[:, :, 0],
+                                 radius=np.asarray(rover.wheel_radius))
+    vc = np.einsum('nij,ni->nj', con.frame, kin.wheel_velocities)
+    spin = np.einsum('ni,ni->n', kin.wheel_angular_velocities, kin.wheel_rotations[:, :, 1])
+    return terramechanics.wheel_motion(v_contact=vc, omega=spin,
+                                       radius=np.asarray(rover.wheel_shearing_radius),
+                                       speed_epsilon=SLIP_SPEED_EPSILON).slip
 
 
 def _analyze(path, **kw):
@@ -79,6 +101,16 @@ def test_offline_slip_equals_the_engines_instantaneous_slip(sim_run, tmp_path):
     e_engine = sim_run['snaps'][-1].energy_used
     assert e_engine > 1.0
     assert res.metrics['energy'] == pytest.approx(e_engine, rel=0.1)
+
+
+def test_documented_slip_definition_is_the_engines(sim_run):
+    """docs/analysis.md's definition (public core functions) gives the engine's
+    own instantaneous slip."""
+    if not sim_run['internal']:
+        pytest.skip('engine internals (Simulator._last) renamed; nothing to compare')
+    ref = np.array([_instantaneous_slip(sim_run['rover'], sim_run['dem'], st)
+                    for st in sim_run['states']])
+    np.testing.assert_allclose(ref, sim_run['inst'], rtol=0, atol=1e-12)
 
 
 def test_published_transient_slip_lags_the_instantaneous_one(sim_run):
