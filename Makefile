@@ -27,11 +27,15 @@ export MPLBACKEND := Agg
 
 all: test
 
-$(STAMP): setup.py requirements.txt requirements-ros.txt requirements-test.txt
+$(STAMP): setup.py requirements.txt requirements-ros.txt requirements-test.txt \
+		requirements-interfaces.txt tools/build_interfaces.sh $(wildcard interfaces/*/*.txt interfaces/*/*/*)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip setuptools wheel
-	$(PY) -m pip install --quiet -r requirements-ros.txt -r requirements.txt -r requirements-test.txt
+	$(PY) -m pip install --quiet -r requirements-ros.txt -r requirements.txt -r requirements-test.txt \
+	  -r requirements-interfaces.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	# tf2_msgs and simulation_interfaces are not on PyPI: build them into the venv.
+	tools/build_interfaces.sh $(VENV)
 	@touch $(STAMP)
 
 install: $(STAMP)

@@ -1,0 +1,67 @@
+cmake_minimum_required(VERSION 3.16)
+project(simulation_interfaces)
+
+find_package(ament_cmake REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(geometry_msgs REQUIRED)
+# TERRASIM_PYTHON_ONLY (tools/build_interfaces.sh sets it): generate the C and
+# Python code only, which is all rclpy needs, and skip the C++ generators and
+# type supports (about half the build time).  The definitions, and so the type
+# hashes, are the same either way.
+option(TERRASIM_PYTHON_ONLY "Generate only the C and Python interface code" OFF)
+if(TERRASIM_PYTHON_ONLY)
+  foreach(_pkg rosidl_cmake rosidl_generator_type_description rosidl_generator_c
+      rosidl_typesupport_introspection_c rosidl_typesupport_fastrtps_c
+      rosidl_typesupport_c rosidl_generator_py)
+    find_package(${_pkg} REQUIRED)
+  endforeach()
+else()
+  find_package(rosidl_default_generators REQUIRED)
+endif()
+find_package(std_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/Bounds.msg"
+  "msg/EntityCategory.msg"
+  "msg/EntityFilters.msg"
+  "msg/EntityInfo.msg"
+  "msg/EntityState.msg"
+  "msg/NamedPose.msg"
+  "msg/Resource.msg"
+  "msg/Result.msg"
+  "msg/SimulationState.msg"
+  "msg/SimulatorFeatures.msg"
+  "msg/SpawnEntity.msg"
+  "msg/SpawnResult.msg"
+  "msg/Spawnable.msg"
+  "msg/TagsFilter.msg"
+  "msg/WorldResource.msg"
+  "srv/DeleteEntity.srv"
+  "srv/GetAvailableWorlds.srv"
+  "srv/GetCurrentWorld.srv"
+  "srv/GetEntities.srv"
+  "srv/GetEntitiesStates.srv"
+  "srv/GetEntityBounds.srv"
+  "srv/GetEntityInfo.srv"
+  "srv/GetEntityState.srv"
+  "srv/GetNamedPoseBounds.srv"
+  "srv/GetNamedPoses.srv"
+  "srv/GetSimulationState.srv"
+  "srv/GetSimulatorFeatures.srv"
+  "srv/GetSpawnables.srv"
+  "srv/LoadWorld.srv"
+  "srv/ResetSimulation.srv"
+  "srv/SetEntityInfo.srv"
+  "srv/SetEntityState.srv"
+  "srv/SetSimulationState.srv"
+  "srv/SpawnEntities.srv"
+  "srv/SpawnEntity.srv"
+  "srv/StepSimulation.srv"
+  "srv/UnloadWorld.srv"
+  "action/SimulateSteps.action"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

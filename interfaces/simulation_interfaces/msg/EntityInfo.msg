@@ -1,0 +1,4 @@
+# Descriptive information about an entity.
+EntityCategory category
+string description
+string[] tags

@@ -1,0 +1,4 @@
+# Something that can be spawned.
+string uri
+string description
+Bounds spawn_bounds

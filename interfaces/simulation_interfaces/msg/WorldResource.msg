@@ -1,0 +1,5 @@
+# A world that can be loaded.
+string name
+Resource world_resource
+string description
+string[] tags
