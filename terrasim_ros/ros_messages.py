@@ -56,7 +56,7 @@ __all__ = [
     'transforms', 'tf_message', 'terrain_marker', 'occupancy_grid_preview',
     'snapshot_messages', 'base_twist_in_base_frame',
     'CLOCK', 'ODOM', 'JOINT_STATES', 'ROBOT_DESCRIPTION', 'TERRAIN', 'DIAGNOSTICS', 'TF',
-    'CMD_VEL', 'WHEEL_COMMANDS', 'STEERING_COMMANDS',
+    'TF_STATIC', 'CMD_VEL', 'WHEEL_COMMANDS', 'STEERING_COMMANDS',
 ]
 
 TF_AVAILABLE = TFMessage is not None
@@ -69,6 +69,7 @@ ROBOT_DESCRIPTION = 'robot_description'
 TERRAIN = 'terrain'
 DIAGNOSTICS = 'diagnostics'
 TF = '/tf'
+TF_STATIC = '/tf_static'
 CMD_VEL = 'cmd_vel'
 WHEEL_COMMANDS = 'wheel_velocity_controller/commands'
 STEERING_COMMANDS = 'steering_position_controller/commands'
@@ -85,6 +86,9 @@ _QOS_CLOCK = qos_profile('clock')
 _QOS_LATCHED = qos_profile('transient_local')
 _QOS_TF = qos_profile({'history': 'keep_last', 'depth': 100, 'reliability': 'reliable',
                        'durability': 'volatile'})
+#: tf2_ros StaticTransformBroadcaster's QoS: reliable, transient local, depth 1.
+_QOS_TF_STATIC = qos_profile({'history': 'keep_last', 'depth': 1, 'reliability': 'reliable',
+                              'durability': 'transient_local'})
 
 
 class SnapshotError(ValueError):
@@ -145,11 +149,14 @@ def resolve_topic(name: str, namespace: str = '/') -> str:
 
 
 def topic_table(wheel_names: Sequence[str], *, cmd_vel_stamped: bool = False,
-                include_tf: bool | None = None) -> tuple[TopicSpec, ...]:
+                include_tf: bool | None = None, link_tf: bool = True,
+                extra: Sequence[TopicSpec] = ()) -> tuple[TopicSpec, ...]:
     """Every topic of the simulator for a rover with ``wheel_names`` (in order).
 
     ``cmd_vel_stamped`` picks TwistStamped instead of Twist for ``cmd_vel``;
-    ``/tf`` is listed only when ``include_tf`` (default: tf2_msgs importable).
+    ``/tf`` is listed only when ``include_tf`` (default: tf2_msgs importable),
+    and with it ``/tf_static`` when ``link_tf`` (the URDF's fixed joints).
+    ``extra`` rows (e.g. sensor topics) are listed before the inputs.
     """
     names = [str(w) for w in wheel_names]
     if len(set(names)) != len(names) or any(not w or '/' in w for w in names):
@@ -184,7 +191,13 @@ def topic_table(wheel_names: Sequence[str], *, cmd_vel_stamped: bool = False,
     ]
     if include_tf:
         rows.append(TopicSpec(TF, 'tf2_msgs/msg/TFMessage', _QOS_TF, 'out',
+                              'odom -> base_link, odom -> <wheel>_contact and the movable '
+                              'URDF joints (parent link -> child link)' if link_tf else
                               'odom -> base_link and odom -> <wheel>_contact'))
+        if link_tf:
+            rows.append(TopicSpec(TF_STATIC, 'tf2_msgs/msg/TFMessage', _QOS_TF_STATIC, 'out',
+                                  'the fixed URDF joints (parent link -> child link), latched'))
+    rows += list(extra)
     rows += [
         TopicSpec(CMD_VEL, 'geometry_msgs/msg/TwistStamped' if cmd_vel_stamped
                   else 'geometry_msgs/msg/Twist', _QOS_DEFAULT, 'in',
@@ -374,12 +387,14 @@ def tf_message(transform_list: Sequence[TransformStamped]):
 
 
 def snapshot_messages(snapshot, *, odom_frame: str = 'odom', base_frame: str = 'base_link',
-                      include_tf: bool | None = None,
-                      include_commands: bool = False) -> list[tuple[str, Any]]:
+                      include_tf: bool | None = None, include_commands: bool = False,
+                      link_tree=None) -> list[tuple[str, Any]]:
     """The ``(topic, message)`` pairs to publish/record for one Snapshot, in table order.
 
     /clock, odom, joint_states, then per wheel wrench, slip, skid_angle,
-    sinkage; /tf when ``include_tf`` (default: tf2_msgs importable); with
+    sinkage; /tf when ``include_tf`` (default: tf2_msgs importable), which
+    also holds the movable URDF joints when ``link_tree`` (a
+    :class:`~terrasim_ros.core.link_frames.LinkTree`) is given; with
     ``include_commands`` also the commanded wheel speeds and steering angles
     as Float64MultiArray on the two controller command topics (headless runs
     record the inputs applied this way).  Topic names are the table's.
@@ -405,7 +420,14 @@ def snapshot_messages(snapshot, *, odom_frame: str = 'odom', base_frame: str = '
     if include_tf is None:
         include_tf = TF_AVAILABLE
     if include_tf:
-        msg = tf_message(transforms(snapshot, odom_frame=odom_frame, base_frame=base_frame))
+        tfs = transforms(snapshot, odom_frame=odom_frame, base_frame=base_frame)
+        if link_tree is not None:
+            from terrasim_ros.tf_frames import link_transforms
+            try:
+                tfs += link_transforms(link_tree, snapshot, base_frame=base_frame)
+            except ValueError as exc:
+                raise SnapshotError(f'snapshot.joint_positions: {exc}') from None
+        msg = tf_message(tfs)
         if msg is None:
             raise RuntimeError('include_tf=True but tf2_msgs is not importable')
         out.append((TF, msg))
