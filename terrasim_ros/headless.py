@@ -11,9 +11,9 @@ DIR`` does:
 3. step the physics at ``dt``; every publish period (``1/publish_rate``, a
    whole number of steps) record what the node publishes - ``/clock``, the
    topics of :func:`terrasim_ros.ros_messages.topic_table` filled by
-   :func:`~terrasim_ros.ros_messages.snapshot_messages`, and ``/tf`` when
-   tf2_msgs is importable - plus ``robot_description`` and ``terrain`` once at
-   the start; and the inputs applied, on the node's command topics
+   :func:`~terrasim_ros.ros_messages.snapshot_messages`, and ``/tf`` (with
+   the link transforms) when tf2_msgs is importable - plus
+   ``robot_description``, ``terrain`` and ``/tf_static`` once at the start; and the inputs applied, on the node's command topics
    (``cmd_vel`` geometry_msgs/Twist, ``wheel_velocity_controller/commands`` and
    ``steering_position_controller/commands`` std_msgs/Float64MultiArray in the
    rover's wheel/steering order) and the external force on
@@ -271,7 +271,14 @@ class _Recorder:
         self.writer = writer
         self.model = model
         self.dem = dem
-        self.table = [spec for spec in rm.topic_table([w.name for w in model.wheels])
+        from terrasim_ros.core.link_frames import link_tree
+        self.link_tree = link_tree(model) if rm.TF_AVAILABLE else None
+        from terrasim_ros.core.engine import GRAVITY
+        from terrasim_ros.sensor_messages import SensorSuite
+        self.sensors = SensorSuite(model, gravity=GRAVITY, odom_frame=ODOM_FRAME,
+                                   base_frame=BASE_FRAME)
+        self.table = [spec for spec in rm.topic_table([w.name for w in model.wheels],
+                                                      extra=self.sensors.topics())
                       if spec.name != rm.DIAGNOSTICS]
         rm.add_topics(writer, self.table)
         self.names = {spec.name for spec in self.table}
@@ -287,11 +294,18 @@ class _Recorder:
         rm = self.rm
         self._write(rm.ROBOT_DESCRIPTION, rm.string_message(self.model.urdf_xml), t)
         self._write(rm.TERRAIN, rm.terrain_marker(self.dem, frame_id=ODOM_FRAME, time_s=t), t)
+        if self.link_tree is not None:
+            from terrasim_ros.tf_frames import static_tf_message
+            self._write(rm.TF_STATIC, static_tf_message(self.link_tree, time_s=t,
+                                                        base_frame=BASE_FRAME), t)
 
     def state(self, snap):
         t = float(snap.time)
         for topic, msg in self.rm.snapshot_messages(snap, odom_frame=ODOM_FRAME,
-                                                    base_frame=BASE_FRAME):
+                                                    base_frame=BASE_FRAME,
+                                                    link_tree=self.link_tree):
+            self._write(topic, msg, t)
+        for topic, msg in self.sensors.messages(snap):
             self._write(topic, msg, t)
 
     def inputs(self, t: float, inputs: Inputs, nw: int, ns: int):
@@ -410,7 +424,11 @@ def run_scenario(scenario: Scenario, out_dir, *, progress: Any = 'auto', plots: 
         int(round(b / dt)) for b in scenario.inputs.boundaries(scenario.duration)}
 
     out_dir = Path(out_dir)
-    writer = BagWriter(out_dir, **(bag_options or {}))
+    options = dict(bag_options or {})
+    options.setdefault('custom_data', {'recorded_by': 'terrasim_ros headless run',
+                                       'rover': str(scenario.rover), 'soil': str(scenario.soil),
+                                       'terrain': str(scenario.terrain)})
+    writer = BagWriter(out_dir, **options)
     out_dir = writer.directory
     series = _SeriesBuilder()
     error = None

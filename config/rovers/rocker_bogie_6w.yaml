@@ -48,3 +48,21 @@ steering:
   - {<<: *steer, name: front_right_steer, joint: front_right_steer_joint}
   - {<<: *steer, name: rear_left_steer, joint: rear_left_steer_joint}
   - {<<: *steer, name: rear_right_steer, joint: rear_right_steer_joint}
+
+# Simulated sensors (core/sensors.py; topics imu and wheel_odom).  The IMU sits
+# at the base_link origin.  Values: the parts' data sheets, typical values.
+sensors:
+  imu:
+    part: Bosch Sensortec BMI088 (data sheet BST-BMI088-DS001, typical values)
+    rate: 50.0                     # Hz (at most the publish rate)
+    accel_noise_density: 1.716e-3  # (m/s^2)/sqrt(Hz) = 175 ug/sqrt(Hz)
+    accel_bias: 0.196              # m/s^2, 1-sigma turn-on offset = 20 mg
+    gyro_noise_density: 2.443e-4   # (rad/s)/sqrt(Hz) = 0.014 deg/s/sqrt(Hz)
+    gyro_bias: 0.01745             # rad/s, 1-sigma zero-rate offset = 1 deg/s
+    seed: 0
+  wheel_encoders:
+    part: US Digital E5 optical encoder, 1024 CPR (4096 quadrature counts per turn)
+    counts_per_revolution: 4096
+    rate: 50.0                     # Hz
+    slip_std: 0.1                  # assumed: speed error / speed on loose sand
+    skid_std: 0.3                  # assumed: yaw-rate error / yaw rate (skid)

@@ -498,7 +498,8 @@ def _get(file, mapping, key, element, kind=float, default=None, required=False, 
     return val
 
 
-_TOP_KEYS = {'name', 'urdf', 'drive', 'couplings', 'wheels', 'steering', 'description'}
+_TOP_KEYS = {'name', 'urdf', 'drive', 'couplings', 'wheels', 'steering', 'description',
+             'sensors'}   # sensors: read by core/sensors.py (IMU, wheel encoders)
 _WHEEL_KEYS = {'name', 'link', 'joint', 'radius', 'width', 'lug_height', 'lug_count',
                'shearing_radius', 'deformation_radius', 'max_torque', 'max_speed', 'kp', 'ki'}
 _STEER_KEYS = {'name', 'joint', 'lower', 'upper', 'max_rate', 'max_torque', 'kp', 'kd'}
