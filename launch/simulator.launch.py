@@ -42,6 +42,9 @@ def generate_launch_description():
                               description="'flat', 'slope:<deg>', 'random:<seed>' or a DEM path"),
         DeclareLaunchArgument('record', default_value='false',
                               description='Record a rosbag2 MCAP bag'),
+        DeclareLaunchArgument('use_sim_time', default_value='false',
+                              description='Stamp the node\'s own clock with /clock (the '
+                                          'simulator publishes /clock either way)'),
     ]
     node = Node(
         package='terrasim_ros',
@@ -52,6 +55,8 @@ def generate_launch_description():
         emulate_tty=True,
         parameters=[LaunchConfiguration('params_file'),
                     {'terrain': ParameterValue(LaunchConfiguration('terrain'), value_type=str),
-                     'record': ParameterValue(LaunchConfiguration('record'), value_type=bool)}],
+                     'record': ParameterValue(LaunchConfiguration('record'), value_type=bool),
+                     'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time'),
+                                                    value_type=bool)}],
     )
     return LaunchDescription(args + [node])

@@ -112,8 +112,9 @@ PARAMETERS = (
         description='Simulated seconds per wall-clock second; 0 runs as fast as possible',
         float_range=(0.0, 100.0))),
     ('cmd_timeout', 0.5, dict(
-        description='Seconds of simulated time without any command after which the wheels '
-                    'are commanded to stop (steering holds); 0 disables the timeout',
+        description='Seconds of simulated time without a new cmd_vel after which the wheels '
+                    'are commanded to stop (steering holds; wheel and steering arrays never '
+                    'time out, as with forward_command_controller); 0 disables the timeout',
         float_range=(0.0, 3600.0))),
     ('cmd_vel_stamped', False, dict(
         description='Subscribe to cmd_vel as geometry_msgs/TwistStamped instead of Twist',
@@ -121,6 +122,18 @@ PARAMETERS = (
     ('odom_frame', 'odom', dict(description='Frame of the odometry pose', read_only=True)),
     ('base_frame', 'base_link', dict(
         description='Rover base frame (child frame of odometry)', read_only=True)),
+    ('publish_link_tf', True, dict(
+        description='Publish the URDF link transforms on /tf (movable joints) and /tf_static '
+                    '(fixed joints) from the simulated joint positions; false when '
+                    'robot_state_publisher does it', read_only=True)),
+    ('imu', True, dict(
+        description='Publish imu (sensor_msgs/Imu): specific force and angular rate at '
+                    'base_link with the noise and bias of the rover YAML\'s sensors.imu',
+        read_only=True)),
+    ('wheel_odom', True, dict(
+        description='Publish wheel_odom (nav_msgs/Odometry): dead reckoning from the wheel '
+                    'encoders (sensors.wheel_encoders of the rover YAML); drifts with slip',
+        read_only=True)),
     ('record', False, dict(
         description='Record a rosbag2 MCAP bag of everything published and every command '
                     'received (same as ~/set_recording)')),
@@ -141,10 +154,18 @@ class SimulatorNode(Node):
         from terrasim_ros.core.terrain import terrain_from_spec
         self._rm = rm
 
-        for name, default, kw in PARAMETERS:
-            if default is None and name == 'physics_rate':
-                default = default_physics_rate()
-            self.declare_parameter(name, default, _descriptor(**kw))
+        from terrasim_ros.node_params import widen_overrides, widening_pre_set_callback
+        defaults = {name: default_physics_rate() if default is None else default
+                    for name, default, _ in PARAMETERS}
+        # Integers accepted where a double is expected (-p real_time_factor:=0).
+        self._double_types = {n: ParameterType.PARAMETER_DOUBLE_ARRAY if isinstance(v, list)
+                              else ParameterType.PARAMETER_DOUBLE for n, v in defaults.items()
+                              if isinstance(v, float) or (isinstance(v, list) and v
+                                                          and isinstance(v[0], float))}
+        widen_overrides(self, self._double_types)
+        self.add_pre_set_parameters_callback(widening_pre_set_callback(self._double_types))
+        for name, _, kw in PARAMETERS:
+            self.declare_parameter(name, defaults[name], _descriptor(**kw))
         p = self._param
         pose = self._check_pose(p('initial_pose'))
         physics_rate = float(p('physics_rate'))
@@ -213,6 +234,14 @@ class SimulatorNode(Node):
         self._bag_path: Optional[Path] = None
         self._latched = {}           # topic -> last latched message (written at bag start)
 
+        from terrasim_ros.core.link_frames import link_tree
+        self._link_tree = (link_tree(model) if p('publish_link_tf') and rm.TF_AVAILABLE
+                           else None)
+        from terrasim_ros.core.engine import GRAVITY
+        from terrasim_ros.sensor_messages import SensorSuite
+        self._sensors = SensorSuite(model, imu=bool(p('imu')), wheel_odom=bool(p('wheel_odom')),
+                                    gravity=GRAVITY, odom_frame=p('odom_frame'),
+                                    base_frame=p('base_frame'))
         self._create_publishers()
         self._create_subscriptions(bool(p('cmd_vel_stamped')))
         self._create_services()
@@ -220,6 +249,10 @@ class SimulatorNode(Node):
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
         self._publish_latched_description()
+        if self._link_tree is not None:
+            from terrasim_ros.tf_frames import static_tf_message
+            self._publish_latched(rm.TF_STATIC, static_tf_message(
+                self._link_tree, time_s=self._sim_time, base_frame=self._base_frame))
         self._publish_terrain(self._dem)
         if p('record'):
             self._start_recording()
@@ -294,7 +327,9 @@ class SimulatorNode(Node):
     def _create_publishers(self):
         rm = self._rm
         self._table = rm.topic_table(self._model_wheel_names(),
-                                     cmd_vel_stamped=bool(self._param('cmd_vel_stamped')))
+                                     cmd_vel_stamped=bool(self._param('cmd_vel_stamped')),
+                                     link_tf=bool(self._param('publish_link_tf')),
+                                     extra=self._sensors.topics())
         self._pubs = {}
         for spec in self._table:
             if spec.direction == 'out':
@@ -305,9 +340,9 @@ class SimulatorNode(Node):
         self._diag_pub = self._pubs[rm.DIAGNOSTICS]
         if not rm.TF_AVAILABLE:
             self.get_logger().warning(
-                'tf2_msgs is not installed: /tf is not published (odometry and the '
-                'per-wheel topics are; install ros-jazzy-tf2-msgs or use a ROS 2 install '
-                'for odom->base_link and the <wheel>_contact frames)')
+                'tf2_msgs is not importable: /tf and /tf_static are not published (odometry '
+                'and the per-wheel topics are); in the PyPI venv `make install` builds it '
+                '(tools/build_interfaces.sh), on a ROS 2 install source its setup file')
 
     def _model_wheel_names(self):
         return [w.name for w in self._model.wheels]
@@ -325,6 +360,23 @@ class SimulatorNode(Node):
                                  qos[WHEEL_COMMANDS], callback_group=group)
         self.create_subscription(Float64MultiArray, STEERING_COMMANDS, self._on_steering,
                                  qos[STEERING_COMMANDS], callback_group=group)
+        # DDS silently ignores a cmd_vel publisher of the other Twist type: say so, once.
+        from rclpy.clock import Clock, ClockType
+        self._cmd_vel_type = ('geometry_msgs/msg/TwistStamped' if stamped
+                              else 'geometry_msgs/msg/Twist')
+        self._cmd_vel_warned = set()
+        self.create_timer(1.0, self._check_cmd_vel_types, callback_group=group,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _check_cmd_vel_types(self):
+        from terrasim_ros.node_commands import type_mismatch_warnings
+        topic = self.resolve_topic_name(CMD_VEL)
+        infos = self.get_publishers_info_by_topic(topic)
+        for text in type_mismatch_warnings(
+                topic, self._cmd_vel_type,
+                [(i.node_namespace, i.node_name, i.topic_type) for i in infos],
+                self._cmd_vel_warned):
+            self.get_logger().warning(text)
 
     def _create_services(self):
         group = ReentrantCallbackGroup()
@@ -335,6 +387,8 @@ class SimulatorNode(Node):
         self.create_service(Trigger, '~/step', self._srv_step, callback_group=group)
         self.create_service(SetBool, '~/set_recording', self._srv_set_recording,
                             callback_group=group)
+        from terrasim_ros import sim_interfaces   # the simulation_interfaces standard
+        self._sim_interfaces = sim_interfaces.attach(self)
 
     # ------------------------------------------------------------------ commands
     def _record_command(self, topic, msg):
@@ -529,7 +583,9 @@ class SimulatorNode(Node):
             snap = dataclasses.replace(snap, time=self._time_offset + float(snap.time))
         t = float(snap.time)
         out = self._rm.snapshot_messages(snap, odom_frame=self._odom_frame,
-                                         base_frame=self._base_frame)
+                                         base_frame=self._base_frame,
+                                         link_tree=self._link_tree)
+        out += self._sensors.messages(snap)
         pubs = self._pubs
         for topic, msg in out:
             pubs[topic].publish(msg)
@@ -831,11 +887,29 @@ def main(args=None):
         # Bad parameters, rover/soil/terrain files: one clear line, no traceback.
         rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {exc}')
         code = 1
+    except Exception:  # noqa: BLE001
+        # A SIGINT shuts the context down while an executor thread is between
+        # its ok() check and building its wait set: RCLError "failed to
+        # initialize wait set: the given context is not valid" (seen with
+        # use_sim_time:=true).  That is the stop the user asked for.
+        if _context_ok():
+            raise
     finally:
         if node is not None:
-            node.destroy_node()
+            try:
+                node.destroy_node()      # completes the bag first
+            except Exception:  # noqa: BLE001 - same shutdown race, the bag is closed
+                if _context_ok():
+                    raise
         rclpy.try_shutdown()
     return code
+
+
+def _context_ok() -> bool:
+    try:
+        return bool(rclpy.ok())
+    except Exception:  # noqa: BLE001
+        return False
 
 
 if __name__ == '__main__':

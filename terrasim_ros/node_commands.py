@@ -11,7 +11,10 @@ without rclpy:
   non-finite entry rejects the whole message; values beyond the joint limits
   are clamped);
 - :class:`CommandMux` keeps the newest accepted command across all sources and
-  tells the physics thread when the command has timed out.
+  tells the physics thread when a ``cmd_vel`` command has timed out.  As in
+  ros2_control, the timeout is diff_drive_controller's (``cmd_vel`` only):
+  wheel and steering arrays hold until the next command, like
+  forward_command_controller's.
 
 Times are simulation times in seconds (the node stamps each command with the
 simulation time at which it arrived, so a paused simulation never times out).
@@ -97,9 +100,11 @@ def check_array_command(data: Sequence[float], *, names: Sequence[str], lower: n
 class CommandMux:
     """Newest-wins command slot shared by the subscription threads and the physics thread.
 
-    ``timeout`` (s of simulation time; 0 disables it): when no command has
-    arrived for that long, :meth:`poll` reports the timeout once, and the
-    physics thread commands the wheels to stop while steering holds.
+    ``timeout`` (s of simulation time; 0 disables it): when the newest
+    command is a twist (``cmd_vel``) and nothing newer has arrived for that
+    long, :meth:`poll` reports the timeout once, and the physics thread
+    commands the wheels to stop while steering holds.  A newest command that
+    is a wheel or steering array never times out (it holds).
     """
 
     timeout: float = 0.5
@@ -138,15 +143,16 @@ class CommandMux:
 
         ``command`` is the newest command not yet applied; ``timed_out_now``
         is True exactly once, at the first poll at which the newest command is
-        older than ``timeout``.
+        a twist older than ``timeout``.
         """
         with self._lock:
             command, self._pending = self._pending, None
             if command is not None:
                 self._timed_out = False
             timed_out = False
-            if (not self._timed_out and self.timeout > 0.0 and self.last is not None
-                    and now - self.last.stamp >= self.timeout):
+            last = self.last
+            if (not self._timed_out and self.timeout > 0.0 and last is not None
+                    and last.kind == TWIST and now - last.stamp >= self.timeout):
                 self._timed_out = True
                 timed_out = True
             return command, timed_out
@@ -155,3 +161,28 @@ class CommandMux:
         """Simulation seconds since the newest command (inf when there was none)."""
         last = self.last
         return math.inf if last is None else max(0.0, now - last.stamp)
+
+
+def type_mismatch_warnings(topic: str, expected: str, publishers, seen: set) -> list:
+    """Warnings for publishers on ``topic`` whose type is not ``expected`` (each once).
+
+    ``publishers``: iterable of ``(node_namespace, node_name, type_name)``;
+    ``seen`` (mutated) holds the publishers already warned about.  DDS never
+    matches endpoints of different types, so without this a TwistStamped
+    publisher against a Twist subscription moves nothing and says nothing.
+    Type names as rclpy's graph API gives them (``geometry_msgs/msg/Twist``).
+    """
+    out = []
+    for ns, name, type_name in publishers:
+        key = (ns, name, type_name)
+        if type_name == expected or key in seen:
+            continue
+        seen.add(key)
+        node = (ns.rstrip('/') + '/' + name) if name else '(unknown node)'
+        hint = ''
+        if {type_name, expected} == {'geometry_msgs/msg/Twist', 'geometry_msgs/msg/TwistStamped'}:
+            hint = (f'; set the parameter cmd_vel_stamped:={str(type_name.endswith("Stamped")).lower()}'
+                    ' (or change the publisher)')
+        out.append(f'{topic}: {node} publishes {type_name} but this node subscribes '
+                   f'{expected}: its messages are not received{hint}')
+    return out

@@ -74,7 +74,7 @@ def test_mux_newest_command_wins_and_is_applied_once():
 def test_mux_times_out_once_measured_from_the_newest_command():
     mux = CommandMux(timeout=0.5)
     assert mux.poll(0.0) == (None, False)          # no command ever: nothing to stop
-    mux.submit(Command(STEERING, (0.1,), 2.0, 'steer'))
+    mux.submit(Command(TWIST, (0.1, 0.0), 2.0, 'cmd_vel'))
     mux.poll(2.0)
     assert mux.poll(2.49) == (None, False)
     assert mux.poll(2.5) == (None, True)           # exactly cmd_timeout after it
@@ -82,6 +82,24 @@ def test_mux_times_out_once_measured_from_the_newest_command():
     assert mux.age(3.0) == pytest.approx(1.0)
     mux.submit(Command(TWIST, (0.0, 0.0), 3.0, 'cmd_vel'))
     assert mux.poll(3.6)[1] is True                # a new command re-arms the timeout
+
+
+@pytest.mark.parametrize('kind', [WHEELS, STEERING])
+def test_mux_arrays_hold_like_forward_command_controller(kind):
+    # forward_command_controller has no timeout: the last array holds.
+    mux = CommandMux(timeout=0.5)
+    mux.submit(Command(kind, (0.1,), 2.0, 'array'))
+    assert mux.poll(2.0)[0].kind == kind
+    assert mux.poll(2.6) == (None, False)
+    assert mux.poll(1e6) == (None, False)
+    # A twist after the array times out as before; an array after a twist holds.
+    mux.submit(Command(TWIST, (0.2, 0.0), 10.0, 'cmd_vel'))
+    mux.poll(10.0)
+    assert mux.poll(10.5) == (None, True)
+    mux.submit(Command(TWIST, (0.2, 0.0), 11.0, 'cmd_vel'))
+    mux.submit(Command(kind, (0.1,), 11.1, 'array'))
+    mux.poll(11.1)
+    assert mux.poll(12.0) == (None, False)
 
 
 def test_mux_timeout_zero_disables_it():

@@ -29,7 +29,7 @@ def test_launch_file_builds_a_description_or_says_what_is_missing():
         description = _load().generate_launch_description()
         assert isinstance(description, LaunchDescription)
         names = {getattr(e, 'name', None) for e in description.entities}
-        assert {'params_file', 'namespace', 'terrain', 'record'} <= names
+        assert {'params_file', 'namespace', 'terrain', 'record', 'use_sim_time'} <= names
     else:
         with pytest.raises(ImportError, match='needs the ROS 2 packages launch and launch_ros'):
             _load()
@@ -45,3 +45,11 @@ def test_parameters_file_matches_the_declared_parameters():
     for name, value in params.items():
         if declared[name] is not None:
             assert type(value) is type(declared[name]), name
+
+
+def test_use_sim_time_is_declared_where_the_docstring_advertises_it():
+    # readable without launch_ros: the advertised argument must be declared and passed on
+    text = LAUNCH_FILE.read_text()
+    assert 'use_sim_time:=' in text
+    assert "DeclareLaunchArgument('use_sim_time'" in text
+    assert "'use_sim_time': ParameterValue(LaunchConfiguration('use_sim_time')" in text

@@ -1,0 +1,170 @@
+"""What a ROS 2 user expects of the node, across processes: TF, integer parameters,
+arrays that hold, the cmd_vel type-mismatch warning, clean Ctrl-C with sim time.
+
+Tests wait in simulated time; none asserts on wall-clock durations.
+"""
+import random
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from geometry_msgs.msg import TwistStamped  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+
+from test_node import (LATCHED, WHEELS, sim_now, start_node, wait_sim)  # noqa: E402
+from terrasim_ros.node_harness import NodeProcess, Probe, wait_ready  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+try:
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - make install builds it
+    TFMessage = None
+needs_tf = pytest.mark.skipif(TFMessage is None, reason='tf2_msgs not built: run make install')
+
+
+@pytest.fixture(scope='module')
+def sim(tmp_path_factory, ros_env):
+    gen = start_node(tmp_path_factory, ros_env)
+    proc, probe = next(gen)
+    if TFMessage is not None:
+        probe.subscribe('/tf', TFMessage)
+        probe.subscribe('/tf_static', TFMessage, LATCHED)
+    yield proc, probe
+    gen.close()
+
+
+@needs_tf
+def test_tf_consumer_gets_odom_base_link_and_wheel_links(sim):
+    _, probe = sim
+    probe.wait_messages('/tf', 5, 20)
+    probe.wait_messages('/tf_static', 1, 20)
+    msg = probe.last('/tf')
+    parent = {tf.child_frame_id: tf.header.frame_id for tf in msg.transforms}
+    parent.update({tf.child_frame_id: tf.header.frame_id
+                   for tf in probe.last('/tf_static').transforms})
+    assert parent['base_link'] == 'odom'
+    assert parent['payload_link'] == 'base_link'            # fixed joint, /tf_static
+    for k in (1, 2, 3, 4):
+        chain, frame = [], f'wheel_{k}_link'
+        while frame in parent:
+            chain.append(frame)
+            frame = parent[frame]
+        assert frame == 'odom' and chain[-1] == 'base_link', chain
+        assert parent[f'wheel_{k}_contact'] == 'odom'
+    stamps = {(tf.header.stamp.sec, tf.header.stamp.nanosec) for tf in msg.transforms}
+    assert len(stamps) == 1                                 # one instant per message
+
+
+@needs_tf
+def test_tf_type_hash_seen_by_a_subscriber_is_jazzys(sim):
+    from rosbags.typesys import Stores, get_typestore
+    _, probe = sim
+    expected = get_typestore(Stores.ROS2_JAZZY).hash_rihs01('tf2_msgs/msg/TFMessage')
+    probe.wait_for(lambda: probe.node.get_publishers_info_by_topic('/tf'), 10, '/tf publisher')
+    infos = [i for i in probe.node.get_publishers_info_by_topic('/tf') if i.node_name == 'terrasim']
+    assert infos and str(infos[0].topic_type_hash) == expected
+
+
+def test_wheel_array_holds_like_forward_command_controller(sim):
+    """One message (``ros2 topic pub --once``), then nothing: the wheels keep turning."""
+    _, probe = sim
+    pub = probe.publisher('/wheel_velocity_controller/commands', Float64MultiArray)
+    probe.wait_for(lambda: pub.get_subscription_count() > 0, 10, 'subscriber matched')
+    pub.publish(Float64MultiArray(data=[2.0] * 4))
+    probe.wait_for(lambda: all(abs(v - 2.0) < 0.5 for v in _wheel_speeds(probe)), 30,
+                   'wheels at 2 rad/s')
+    wait_sim(probe, 2.0)                                    # 4 x cmd_timeout
+    assert _wheel_speeds(probe) == pytest.approx([2.0] * 4, abs=0.5)
+
+
+def _wheel_speeds(probe):
+    js = probe.last('/joint_states')
+    return [js.velocity[js.name.index(w)] for w in WHEELS]
+
+
+def test_cmd_vel_type_mismatch_is_one_warning_naming_both_types(sim):
+    proc, probe = sim
+    pub = probe.publisher('/cmd_vel', TwistStamped)
+    for _ in range(40):                                     # about 4 s of wall time
+        msg = TwistStamped()
+        msg.twist.linear.x = 0.2
+        pub.publish(msg)
+        time.sleep(0.1)
+        if 'geometry_msgs/msg/TwistStamped' in proc.output():
+            break
+    time.sleep(2.5)                                         # two more checks of the graph
+    lines = [ln for ln in proc.output().splitlines() if 'publishes geometry_msgs/msg/TwistStamped' in ln]
+    assert len(lines) == 1, proc.output()[-3000:]
+    assert 'subscribes geometry_msgs/msg/Twist' in lines[0]
+    assert 'cmd_vel_stamped:=true' in lines[0]
+    probe.node.destroy_publisher(pub)
+
+
+def test_integer_parameters_are_accepted(tmp_path_factory, ros_env):
+    """``-p real_time_factor:=0 publish_rate:=100 cmd_timeout:=0 initial_pose:=[1,2,0]``."""
+    gen = start_node(tmp_path_factory, ros_env, real_time_factor=0, publish_rate=100,
+                     cmd_timeout=0, initial_pose=[1, 2, 0], publish_link_tf=False)
+    proc, probe = next(gen)
+    try:
+        got = probe.get_parameters(['real_time_factor', 'publish_rate', 'cmd_timeout',
+                                    'initial_pose'])
+        assert got['real_time_factor'] == 0.0 and isinstance(got['real_time_factor'], float)
+        assert got['publish_rate'] == 100.0 and isinstance(got['publish_rate'], float)
+        assert got['cmd_timeout'] == 0.0
+        assert list(got['initial_pose']) == [1.0, 2.0, 0.0]
+        # ... and at run time (ros2 param set real_time_factor 1)
+        results = probe.set_parameters({'real_time_factor': 1, 'cmd_timeout': 2})
+        assert all(r.successful for r in results), [r.reason for r in results]
+        got = probe.get_parameters(['real_time_factor', 'cmd_timeout'])
+        assert got == {'real_time_factor': 1.0, 'cmd_timeout': 2.0}
+        # a string is still refused
+        assert not probe.set_parameters({'real_time_factor': 'fast'})[0].successful
+        probe.subscribe('/odom', Odometry)
+        odom = probe.wait_messages('/odom', 1, 20)[-1]
+        assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == pytest.approx(
+            (1.0, 2.0), abs=0.05)
+        if TFMessage is not None:
+            # publish_link_tf:=false: only the odom-rooted frames, no /tf_static
+            probe.subscribe('/tf', TFMessage)
+            msg = probe.wait_messages('/tf', 2, 20)[-1]
+            assert {tf.header.frame_id for tf in msg.transforms} == {'odom'}
+            assert not [i for i in probe.node.get_publishers_info_by_topic('/tf_static')
+                        if i.node_name == 'terrasim']
+    finally:
+        gen.close()
+
+
+@pytest.mark.slow
+def test_sigint_with_sim_time_always_exits_0_with_a_complete_bag(tmp_path, ros_env):
+    """20 Ctrl-C stops of a recording node with use_sim_time:=true, at varied moments."""
+    from rosbags.highlevel import AnyReader
+    rng = random.Random(11)
+    failures = []
+    for k in range(20):
+        bags = tmp_path / f'run{k}'
+        proc = NodeProcess({'terrain': 'flat', 'use_sim_time': True, 'record': True,
+                            'record_dir': str(bags)}, env=ros_env,
+                           log=tmp_path / f'node{k}.log').start()
+        probe = Probe(f'sigint_probe_{k}')
+        try:
+            wait_ready(probe, proc)
+            time.sleep(rng.uniform(0.0, 0.6))
+        finally:
+            probe.close()
+            code = proc.stop()
+        out = proc.output()
+        found = sorted(Path(bags).glob('terrasim_*'))
+        if code != 0 or len(found) != 1 or not (found[0] / 'metadata.yaml').is_file():
+            failures.append((k, code, out[-1500:]))
+            continue
+        with AnyReader([found[0]]) as reader:
+            topics = {c.topic for c in reader.connections}
+            n = sum(1 for _ in reader.messages())
+        assert {'/clock', '/odom', '/robot_description'} <= topics and n > 0
+    assert not failures, failures
