@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 COMMANDS = ('rovers', 'wheel', 'run', 'experiment', 'plot', 'demo')
@@ -17,6 +18,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='terrasim',
         description='Terramechanics-based rover simulator: command-line tools.')
+    from terrasim_ros import __version__
+    parser.add_argument('--version', action='version', version=f'terrasim {__version__}')
     subparsers = parser.add_subparsers(dest='command', metavar='COMMAND')
     for name in COMMANDS:
         try:
@@ -27,6 +30,16 @@ def build_parser() -> argparse.ArgumentParser:
             raise
         module.register(subparsers)
     return parser
+
+
+def plain_text(doc: str) -> str:
+    """A docstring as terminal help: Sphinx roles and double backquotes removed.
+
+    ``:func:`pkg.mod.f``` -> ``pkg.mod.f``, ````x```` -> ``x``, ``:class:`~a.B``` -> ``B``.
+    """
+    text = re.sub(r':[a-z]+:`~[\w.]*?\.?(\w+)`', r'\1', doc)
+    text = re.sub(r':[a-z]+:`([^`]+)`', r'\1', text)
+    return text.replace('``', '')
 
 
 def main(argv=None) -> int:

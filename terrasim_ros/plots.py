@@ -50,6 +50,8 @@ class PlotData:
     slip: dict = field(default_factory=dict)
     skid: dict = field(default_factory=dict)
     sinkage: dict = field(default_factory=dict)
+    #: {wheel: 'wheel_1 (front left)'} when the bag names a loadable rover
+    labels: dict = field(default_factory=dict)
     normal_force: dict = field(default_factory=dict)
     suspension: Any = None
     terrain: Any = None
@@ -139,9 +141,50 @@ def plot_data(bag: str | os.PathLike, *, dem=None) -> PlotData:
             if last is not None and last.type == last.TRIANGLE_LIST and len(last.points) >= 3:
                 pts = np.array([[p.x, p.y, p.z] for p in last.points])
                 data.terrain = ('mesh', pts[:len(pts) - len(pts) % 3])
+    data.labels = _wheel_labels(bag, data.wheels)
     if data.path is None and not data.wheels and data.suspension is None:
         raise BagError(f'bag {bag} has no odometry, wheel or joint-state topics to plot')
     return data
+
+
+def position_labels(positions) -> list[str]:
+    """'front left', 'middle right', 'rear left', ... for wheel positions (n, 3) in the base frame.
+
+    Axles are the wheels' x positions grouped within 5 cm, front (largest x)
+    first: two axles are front/rear, three front/middle/rear, more
+    ``axle 1..k``; the side is the sign of y (left = +y, REP 103).
+    """
+    pos = np.asarray(positions, dtype=float).reshape(-1, 3)
+    xs = sorted(pos[:, 0], reverse=True)
+    axles = []
+    for x in xs:
+        if not axles or axles[-1] - x > 0.05:
+            axles.append(x)
+    names = {1: ['centre'], 2: ['front', 'rear'], 3: ['front', 'middle', 'rear']}.get(
+        len(axles), [f'axle {k + 1}' for k in range(len(axles))])
+    out = []
+    for x, y in pos[:, :2]:
+        k = min(range(len(axles)), key=lambda i: abs(axles[i] - x))
+        side = 'left' if y > 1e-6 else 'right' if y < -1e-6 else 'centre'
+        out.append(f'{names[k]} {side}')
+    return out
+
+
+def _wheel_labels(bag, wheels) -> dict:
+    """{wheel: 'wheel_1 (front left)'} from the rover named in the bag's metadata, else {}."""
+    try:
+        from terrasim_ros.core.rover import load_rover
+        from terrasim_ros.rosbag import read_metadata
+        rover = read_metadata(bag).get('custom_data', {}).get('rover')
+        if not rover:
+            return {}
+        model = load_rover(rover)
+    except Exception:  # noqa: BLE001 - labels are a nicety; names alone still plot
+        return {}
+    names = list(model.wheel_names)
+    where = dict(zip(names, position_labels(model.wheel_position_nominal)))
+    return {w: (w if where[w].replace(' ', '_') == w else f'{w} ({where[w]})')
+            for w in wheels if w in where}
 
 
 def _figure(title, ylabel):
@@ -164,10 +207,10 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def _per_wheel(out, name, title, ylabel, series, scale=1.0):
+def _per_wheel(out, name, title, ylabel, series, scale=1.0, labels=None):
     fig, ax = _figure(title, ylabel)
     for wheel, (t, v) in series.items():
-        ax.plot(t, np.asarray(v) * scale, label=wheel, lw=1.2)
+        ax.plot(t, np.asarray(v) * scale, label=(labels or {}).get(wheel, wheel), lw=1.2)
     ax.legend(loc='best', fontsize='small', ncol=2)
     return _save(fig, out / name)
 
@@ -191,7 +234,7 @@ def plot_bag(bag: str | os.PathLike, out_dir: str | os.PathLike, *, dem=None,
     if data.path is not None:
         t, xyz = data.path
         fig, ax = plt.subplots(figsize=(7, 6), dpi=100)
-        fig.subplots_adjust(left=0.1, right=0.98, bottom=0.09, top=0.93)
+        fig.subplots_adjust(left=0.1, right=0.98, bottom=0.09, top=0.9)
         if data.terrain is not None and data.terrain[0] == 'dem':
             _, heights, extent = data.terrain
             im = ax.imshow(heights, origin='lower', extent=extent, cmap='terrain',
@@ -206,10 +249,19 @@ def plot_bag(bag: str | os.PathLike, out_dir: str | os.PathLike, *, dem=None,
         ax.plot(xyz[0, 0], xyz[0, 1], 'o', color='white', mec='k', label='start')
         ax.plot(xyz[-1, 0], xyz[-1, 1], 's', color='k', label='end')
         length = float(np.sum(np.linalg.norm(np.diff(xyz[:, :2], axis=0), axis=1)))
-        ax.set_title(f'{label}: path over terrain ({length:.2f} m in {t[-1] - t[0]:.1f} s)')
+        # Two lines: a long bag name no longer runs off the figure's left edge.
+        ax.set_title(f'{label}\npath over terrain ({length:.2f} m in {t[-1] - t[0]:.1f} s)',
+                     fontsize='medium')
         ax.set_xlabel('x (m)')
         ax.set_ylabel('y (m)')
-        ax.set_aspect('equal', adjustable='datalim')
+        # Zoom to the path (a margin of a metre or half its size): a short run
+        # on a large map is otherwise a dot.
+        lo, hi = xyz[:, :2].min(axis=0), xyz[:, :2].max(axis=0)
+        centre, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo))
+        half = half + max(1.0, 0.5 * half)
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] - half, centre[1] + half)
+        ax.set_aspect('equal', adjustable='box')
         ax.legend(loc='best', fontsize='small')
         made['path'] = _save(fig, out / 'path.png')
         fig, ax = _figure(f'{label}: body attitude', 'angle (deg)')
@@ -219,14 +271,15 @@ def plot_bag(bag: str | os.PathLike, out_dir: str | os.PathLike, *, dem=None,
         ax.legend(loc='best')
         made['attitude'] = _save(fig, out / 'attitude.png')
     if data.slip:
-        made['slip'] = _per_wheel(out, 'slip.png', f'{label}: slip ratio', 'slip (-)', data.slip)
+        made['slip'] = _per_wheel(out, 'slip.png', f'{label}: slip ratio', 'slip (-)', data.slip,
+                                  labels=data.labels)
     if data.sinkage:
         made['sinkage'] = _per_wheel(out, 'sinkage.png', f'{label}: sinkage', 'sinkage (mm)',
-                                     data.sinkage, 1000.0)
+                                     data.sinkage, 1000.0, labels=data.labels)
     if data.normal_force:
         made['normal_forces'] = _per_wheel(out, 'normal_forces.png',
                                            f'{label}: normal force F_N (wrench z)', 'F_N (N)',
-                                           data.normal_force)
+                                           data.normal_force, labels=data.labels)
     if data.suspension is not None:
         t, names, pos = data.suspension
         fig, ax = _figure(f'{label}: suspension joint angles', 'angle (deg)')

@@ -61,7 +61,8 @@ def test_default_load_is_weight_per_wheel(capsys):
     rover = pytest.importorskip('terrasim_ros.core.rover')
     model = rover.load_rover('el_dorado_ii')
     assert main(['wheel', '--rover', 'el_dorado_ii', '--slips', '0.1']) == 0
-    weight = model.total_mass * 9.80665 / len(model.wheels)
+    from terrasim_ros.core.dynamics import GRAVITY   # the default is the engine's g
+    weight = model.total_mass * abs(GRAVITY[2]) / len(model.wheels)
     assert f'load W = {weight:.6g} N' in capsys.readouterr().out
 
 

@@ -29,7 +29,11 @@ def register(subparsers):
     """Add the ``demo`` subcommand."""
     p = subparsers.add_parser(
         'demo', help='run the simulator node with a scripted driver, record a bag, plot it',
-        description=__doc__.split('\n\n')[1] if __doc__ else None)
+        description='Run the simulator node (El-Dorado II on the default random rough '
+                    'terrain, recording a bag) and a scripted teleop driver (forward, turn, '
+                    'stop: about 30 simulated seconds) as separate processes, stop the node '
+                    'with SIGINT (which completes the bag), then draw the plots from the bag '
+                    'into OUT/plots/.')
     p.add_argument('--out', default='out/demo', help='output directory (default: out/demo)')
     p.add_argument('--terrain', default='random:0',
                    help="terrain spec (default: random:0, the default random rough terrain)")
@@ -111,8 +115,9 @@ def run(args) -> int:
     files = _plot(bag, plots_dir, title=f'terrasim demo: El-Dorado II on {args.terrain}')
     for f in files:
         print(f'terrasim demo: plot: {f}')
-    print(f'terrasim demo: done. Replay with: ros2 bag play {bag} --clock  '
-          f'(or open {bag} in Foxglove / PlotJuggler)')
+    # The bag holds the simulator's own /clock: no --clock for ros2 bag play.
+    print(f'terrasim demo: done. Replay with: ros2 bag play {bag}  (it holds /clock: run '
+          f'other nodes with use_sim_time:=true; or open it in Foxglove / PlotJuggler)')
     return 0
 
 

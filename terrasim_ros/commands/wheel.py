@@ -20,9 +20,19 @@ import sys
 
 import numpy as np
 
+from terrasim_ros.cli import plain_text
 from terrasim_ros.core.soil import load_soil
 from terrasim_ros.core.terramechanics import (
     DEFAULT_MAX_ENTRY_ANGLE, STANDARD_GRAVITY, steady_state_sinkage, wheel_soil_forces)
+
+def _engine_gravity():
+    from terrasim_ros.core.dynamics import GRAVITY
+    return GRAVITY
+
+
+#: |g| of the simulator engine (m/s^2), the default of --gravity: curves
+#: comparable with simulated runs.
+ENGINE_GRAVITY = float(np.linalg.norm(_engine_gravity()))
 
 DEFAULT_SLIPS = tuple(round(0.05 * i, 2) for i in range(19))      # 0 .. 0.9
 DEFAULT_SKIDS_DEG = (0.0, 5.0, 10.0, 20.0)
@@ -41,7 +51,7 @@ def _float_list(text):
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         'wheel', help='steady-state single-wheel terramechanics curves over a slip sweep',
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        description=plain_text(__doc__), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--soil', default='toyoura_flat', help='soil name or YAML path (default toyoura_flat)')
     p.add_argument('--rover', help='rover name or YAML path: its first wheel gives the geometry')
     p.add_argument('--load', type=float,
@@ -55,8 +65,9 @@ def register(subparsers) -> None:
                    help='comma-separated slip ratios (default 0,0.05,...,0.9)')
     p.add_argument('--skids', type=_float_list, default=list(DEFAULT_SKIDS_DEG),
                    help='comma-separated skid angles [deg] for F_S (default 0,5,10,20)')
-    p.add_argument('--gravity', type=float, default=STANDARD_GRAVITY,
-                   help='gravity [m/s^2] for the default load and bulldozing (default 9.80665)')
+    p.add_argument('--gravity', type=float, default=ENGINE_GRAVITY,
+                   help=f'gravity [m/s^2] for the default load and bulldozing (default '
+                        f'{ENGINE_GRAVITY:g}, as in the simulator)')
     p.add_argument('--plot', metavar='FILE.png', help='also draw the curves into this image')
     p.set_defaults(func=run)
 
