@@ -123,7 +123,7 @@ def test_topic_table_names_types_and_qos():
     names = [s.name for s in table]
     assert len(names) == len(set(names))
     expected = {'/clock', 'odom', 'joint_states', 'robot_description', 'terrain', 'diagnostics',
-                '/tf', 'cmd_vel', 'wheel_velocity_controller/commands',
+                '/tf', '/tf_static', 'cmd_vel', 'wheel_velocity_controller/commands',
                 'steering_position_controller/commands'}
     for w in WHEELS:
         expected |= {f'wheels/{w}/wrench', f'wheels/{w}/slip', f'wheels/{w}/skid_angle',
@@ -144,6 +144,9 @@ def test_topic_table_names_types_and_qos():
     stamped = {s.name: s for s in rm.topic_table(WHEELS, cmd_vel_stamped=True)}
     assert stamped['cmd_vel'].type_name == 'geometry_msgs/msg/TwistStamped'
     assert '/tf' not in {s.name for s in rm.topic_table(WHEELS, include_tf=False)}
+    assert '/tf_static' not in {s.name for s in rm.topic_table(WHEELS, include_tf=True,
+                                                               link_tf=False)}
+    assert by_name['/tf_static'].qos['durability'] == 'transient_local'
     # Every type has a full definition and (except tf2_msgs, maybe absent) a message class.
     for spec in table:
         if spec.type_name.startswith('tf2_msgs') and not rm.TF_AVAILABLE:

@@ -162,14 +162,30 @@ def test_wheel_links_from_recorded_tf_match_the_urdf(recorded):
         # The contact frames: one wheel radius below the wheel centre along
         # the contact frame's z axis (the terrain normal).  They are the
         # frames of the last step's forces (one engine step, 5 ms, before the
-        # joint positions), hence the 1 mm / 0.01 rad tolerance.
+        # joint positions: the wheel moves ~1 mm in it), hence 2 mm / 0.03 rad.
         for k, wheel in enumerate(model.wheels):
             centre, _ = lookup(edges, 'odom', wheel.link)
             contact, cq = lookup(edges, 'odom', f'{wheel.name}_contact')
             z = qrot(cq, [0.0, 0.0, 1.0])
             offset = centre - contact
-            assert np.linalg.norm(offset) == pytest.approx(wheel.radius, abs=1e-3)
-            assert np.allclose(offset / np.linalg.norm(offset), z, atol=1e-2)
+            assert np.linalg.norm(offset) == pytest.approx(wheel.radius, abs=2e-3)
+            assert np.allclose(offset / np.linalg.norm(offset), z, atol=3e-2)
     # The joints did move (the check above is not of a rover at q = 0).
     assert np.ptp(np.array(moved), axis=0).max() > 0.1
 
+
+
+def test_headless_bag_records_the_sensors(recorded):
+    model, bag = recorded
+    imu = [m for _, m in bag['/imu']]
+    odo = [m for _, m in bag['/wheel_odom']]
+    assert len(imu) >= 10 and len(odo) >= 10
+    assert imu[-1].header.frame_id == 'base_link' and imu[-1].orientation_covariance[0] == -1.0
+    # driving on rough ground: the accelerometer still reads about 1 g
+    g = np.linalg.norm([[m.linear_acceleration.x, m.linear_acceleration.y,
+                         m.linear_acceleration.z] for m in imu], axis=1)
+    assert 5.0 < float(np.median(g)) < 15.0
+    assert odo[-1].header.frame_id == 'odom' and odo[-1].child_frame_id == 'base_link'
+    # dead-reckoning uncertainty grows with travel
+    assert odo[-1].pose.covariance[0] > odo[0].pose.covariance[0] >= 0.0
+    assert odo[-1].pose.covariance[14] == pytest.approx(1e6)        # z unobserved

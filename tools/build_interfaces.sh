@@ -16,7 +16,8 @@ set -euo pipefail
 
 venv=$(cd "${1:?usage: $0 <venv>}" && pwd)
 root=$(cd "$(dirname "$0")/.." && pwd)
-build=${TERRASIM_INTERFACES_BUILD:-$root/build/interfaces}
+# one build directory per venv: CMake caches the Python interpreter
+build=${TERRASIM_INTERFACES_BUILD:-$root/build/interfaces$( [ "$(basename "$venv")" = .venv ] || echo "-$(basename "$venv")")}
 
 export AMENT_PREFIX_PATH="$venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export PATH="$venv/bin:$PATH"

@@ -16,8 +16,8 @@ in the base_link frame (REP 103 axes):
   anti-alias filter) gives;
 - angular rate ``R^T w`` (rad/s);
 - plus a constant turn-on bias per axis drawn once (``*_bias`` = its 1-sigma)
-  and white noise of the datasheet's density: sigma = density * sqrt(rate/2)
-  (rate = the output rate, rate/2 its bandwidth).
+  and white noise of the datasheet's density: sigma = density * sqrt(1/(2 dt))
+  (dt = the actual sample interval, 1/(2 dt) its bandwidth).
 
 Wheel odometry (:class:`WheelOdometry`): dead reckoning from wheel encoders as
 a rover's own software does it, so it drifts with slip and skid:
@@ -33,10 +33,11 @@ a rover's own software does it, so it drifts with slip and skid:
   true pose at the first sample; z, roll and pitch are not estimated.
 - Covariances: the twist's 1-sigma is ``slip_std * |v|`` (+ the encoder
   quantisation) for the speeds and ``skid_std * |w_z|`` (+ a term from the
-  speed over the track) for the yaw rate; the pose covariance accumulates
-  those over each step (random walk), so it grows with distance as dead
-  reckoning does; unobserved z, roll, pitch get :data:`UNOBSERVED` (m^2 /
-  rad^2).
+  speed over the track) for the yaw rate; slip and skid are systematic, so
+  the pose's along-track and heading sigmas are their sums over the drive and
+  the lateral sigma is the heading sigma times the distance: the covariance
+  grows with travel as dead reckoning's error does; unobserved z, roll, pitch
+  get :data:`UNOBSERVED` (m^2 / rad^2).
 
 Parameters come from the ``sensors:`` section of the rover YAML
 (:func:`load_sensor_specs`); defaults are from the named parts in
@@ -207,11 +208,14 @@ class Imu:
         self._rng = np.random.default_rng(spec.seed)
         self.accel_bias = self._rng.normal(0.0, spec.accel_bias, 3)
         self.gyro_bias = self._rng.normal(0.0, spec.gyro_bias, 3)
-        bandwidth = 0.5 * spec.rate
-        self.accel_sigma = spec.accel_noise_density * math.sqrt(bandwidth)
-        self.gyro_sigma = spec.gyro_noise_density * math.sqrt(bandwidth)
+        self._set_sigmas(0.5 * spec.rate)
         self._last = None               # (time, inertial velocity (3,))
         self._due = _Decimator(spec.rate)
+
+    def _set_sigmas(self, bandwidth: float) -> None:
+        """1-sigma white noise (m/s^2, rad/s) per sample over ``bandwidth`` (Hz)."""
+        self.accel_sigma = self.spec.accel_noise_density * math.sqrt(bandwidth)
+        self.gyro_sigma = self.spec.gyro_noise_density * math.sqrt(bandwidth)
 
     def reset(self) -> None:
         """Forget the previous snapshot (after the simulation was reset or jumped)."""
@@ -235,6 +239,8 @@ class Imu:
         accel = (v - last[1]) / (t - last[0])
         q = np.asarray(snapshot.base_quaternion, float)
         rot = quat_to_matrix(q / np.linalg.norm(q))
+        # white noise over the bandwidth of this sample interval (1 / (2 dt))
+        self._set_sigmas(0.5 / (t - last[0]))
         f_true = rot.T @ (accel - self.gravity)
         w_true = rot.T @ np.asarray(snapshot.base_angular_velocity, float)
         f = f_true + self.accel_bias + self._rng.normal(0.0, self.accel_sigma, 3)
@@ -281,6 +287,7 @@ class WheelOdometry:
         self._last = None                 # (time, quantised wheel angles (nw,))
         self.pose = None
         self.cov = np.zeros((3, 3))
+        self._sigmas = (0.0, 0.0, 0.0)      # along-track m, lateral m, heading rad
         self._due.reset()
 
     def _angles(self, snapshot) -> np.ndarray:
@@ -314,6 +321,7 @@ class WheelOdometry:
                              1.0 - 2.0 * (qb[1] ** 2 + qb[2] ** 2))
             self.pose = np.array([p[0], p[1], yaw])
             self.cov = np.zeros((3, 3))
+            self._sigmas = (0.0, 0.0, 0.0)
             self._due.reset()
             self._due.due(t)
             return None
@@ -334,10 +342,19 @@ class WheelOdometry:
         speed = math.hypot(vx, vy)
         s_v = self.spec.slip_std * speed + quant
         s_w = self.spec.skid_std * abs(wz) + 2.0 * s_v / self._track
-        # Pose covariance: the twist errors integrated as a random walk, rotated into odom.
-        jac = np.array([[cm, -sm, 0.0], [sm, cm, 0.0], [0.0, 0.0, 1.0]]) * dt
-        q_twist = np.diag([s_v ** 2, s_v ** 2, s_w ** 2])
-        self.cov = self.cov + jac @ q_twist @ jac.T
+        # Pose uncertainty: slip and skid are systematic over a drive (the same soil,
+        # the same turn), so their errors add up linearly, not as a random walk:
+        # along-track sigma = sum s_v dt, heading sigma = sum s_w dt, and the
+        # heading error moves the rover sideways by (heading sigma) x distance.
+        along, lateral, heading = self._sigmas
+        heading += s_w * dt
+        along += s_v * dt
+        lateral += heading * speed * dt
+        self._sigmas = (along, lateral, heading)
+        rot = np.array([[cm, -sm], [sm, cm]])
+        self.cov = np.zeros((3, 3))
+        self.cov[:2, :2] = rot @ np.diag([along ** 2, lateral ** 2]) @ rot.T
+        self.cov[2, 2] = heading ** 2
         pose_cov = np.diag([0.0, 0.0, UNOBSERVED, UNOBSERVED, UNOBSERVED, 0.0])
         idx = [0, 1, 5]
         pose_cov[np.ix_(idx, idx)] = self.cov
