@@ -13,6 +13,20 @@ if(TERRASIM_PYTHON_ONLY)
       rosidl_typesupport_c rosidl_generator_py)
     find_package(${_pkg} REQUIRED)
   endforeach()
+  # The fastrtps C type support finds its C++ sibling, which registers the C++
+  # generators: find them now (their configs are included once) and drop
+  # their extensions, so that only C and Python code is generated and built.
+  foreach(_pkg rosidl_generator_cpp rosidl_typesupport_cpp
+      rosidl_typesupport_introspection_cpp rosidl_typesupport_fastrtps_cpp)
+    find_package(${_pkg} QUIET)
+  endforeach()
+  set(_kept "")
+  foreach(_ext IN LISTS AMENT_EXTENSIONS_rosidl_generate_idl_interfaces)
+    if(NOT _ext MATCHES "_cpp:")
+      list(APPEND _kept "${_ext}")
+    endif()
+  endforeach()
+  set(AMENT_EXTENSIONS_rosidl_generate_idl_interfaces "${_kept}")
 else()
   find_package(rosidl_default_generators REQUIRED)
 endif()
