@@ -1,23 +1,18 @@
-"""What a ROS 2 user expects of the node, across processes: TF, integer parameters,
-arrays that hold, the cmd_vel type-mismatch warning, clean Ctrl-C with sim time.
+"""What a ROS 2 user expects of the node, across processes: TF, arrays that hold,
+the cmd_vel type-mismatch warning (integer parameters and Ctrl-C: test_node_sigint.py).
 
 Tests wait in simulated time; none asserts on wall-clock durations.
 """
-import random
 import time
-from pathlib import Path
 
-import numpy as np
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
 from geometry_msgs.msg import TwistStamped  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from test_node import (LATCHED, WHEELS, sim_now, start_node, wait_sim)  # noqa: E402
-from terrasim_ros.node_harness import NodeProcess, Probe, wait_ready  # noqa: E402
+from test_node import LATCHED, WHEELS, start_node, wait_sim  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -104,67 +99,3 @@ def test_cmd_vel_type_mismatch_is_one_warning_naming_both_types(sim):
     assert 'subscribes geometry_msgs/msg/Twist' in lines[0]
     assert 'cmd_vel_stamped:=true' in lines[0]
     probe.node.destroy_publisher(pub)
-
-
-def test_integer_parameters_are_accepted(tmp_path_factory, ros_env):
-    """``-p real_time_factor:=0 publish_rate:=100 cmd_timeout:=0 initial_pose:=[1,2,0]``."""
-    gen = start_node(tmp_path_factory, ros_env, real_time_factor=0, publish_rate=100,
-                     cmd_timeout=0, initial_pose=[1, 2, 0], publish_link_tf=False)
-    proc, probe = next(gen)
-    try:
-        got = probe.get_parameters(['real_time_factor', 'publish_rate', 'cmd_timeout',
-                                    'initial_pose'])
-        assert got['real_time_factor'] == 0.0 and isinstance(got['real_time_factor'], float)
-        assert got['publish_rate'] == 100.0 and isinstance(got['publish_rate'], float)
-        assert got['cmd_timeout'] == 0.0
-        assert list(got['initial_pose']) == [1.0, 2.0, 0.0]
-        # ... and at run time (ros2 param set real_time_factor 1)
-        results = probe.set_parameters({'real_time_factor': 1, 'cmd_timeout': 2})
-        assert all(r.successful for r in results), [r.reason for r in results]
-        got = probe.get_parameters(['real_time_factor', 'cmd_timeout'])
-        assert got == {'real_time_factor': 1.0, 'cmd_timeout': 2.0}
-        # a string is still refused
-        assert not probe.set_parameters({'real_time_factor': 'fast'})[0].successful
-        probe.subscribe('/odom', Odometry)
-        odom = probe.wait_messages('/odom', 1, 20)[-1]
-        assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == pytest.approx(
-            (1.0, 2.0), abs=0.05)
-        if TFMessage is not None:
-            # publish_link_tf:=false: only the odom-rooted frames, no /tf_static
-            probe.subscribe('/tf', TFMessage)
-            msg = probe.wait_messages('/tf', 2, 20)[-1]
-            assert {tf.header.frame_id for tf in msg.transforms} == {'odom'}
-            assert not [i for i in probe.node.get_publishers_info_by_topic('/tf_static')
-                        if i.node_name == 'terrasim']
-    finally:
-        gen.close()
-
-
-@pytest.mark.slow
-def test_sigint_with_sim_time_always_exits_0_with_a_complete_bag(tmp_path, ros_env):
-    """20 Ctrl-C stops of a recording node with use_sim_time:=true, at varied moments."""
-    from rosbags.highlevel import AnyReader
-    rng = random.Random(11)
-    failures = []
-    for k in range(20):
-        bags = tmp_path / f'run{k}'
-        proc = NodeProcess({'terrain': 'flat', 'use_sim_time': True, 'record': True,
-                            'record_dir': str(bags)}, env=ros_env,
-                           log=tmp_path / f'node{k}.log').start()
-        probe = Probe(f'sigint_probe_{k}')
-        try:
-            wait_ready(probe, proc)
-            time.sleep(rng.uniform(0.0, 0.6))
-        finally:
-            probe.close()
-            code = proc.stop()
-        out = proc.output()
-        found = sorted(Path(bags).glob('terrasim_*'))
-        if code != 0 or len(found) != 1 or not (found[0] / 'metadata.yaml').is_file():
-            failures.append((k, code, out[-1500:]))
-            continue
-        with AnyReader([found[0]]) as reader:
-            topics = {c.topic for c in reader.connections}
-            n = sum(1 for _ in reader.messages())
-        assert {'/clock', '/odom', '/robot_description'} <= topics and n > 0
-    assert not failures, failures
