@@ -254,11 +254,11 @@ def plot_bag(bag: str | os.PathLike, out_dir: str | os.PathLike, *, dem=None,
                      fontsize='medium')
         ax.set_xlabel('x (m)')
         ax.set_ylabel('y (m)')
-        # Zoom to the path (a margin of a metre or half its size): a short run
+        # Zoom to the path (a margin of 0.3 m, about a rover, or half its size): a short run
         # on a large map is otherwise a dot.
         lo, hi = xyz[:, :2].min(axis=0), xyz[:, :2].max(axis=0)
         centre, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo))
-        half = half + max(1.0, 0.5 * half)
+        half = half + max(0.3, 0.5 * half)
         ax.set_xlim(centre[0] - half, centre[0] + half)
         ax.set_ylim(centre[1] - half, centre[1] + half)
         ax.set_aspect('equal', adjustable='box')
