@@ -31,6 +31,19 @@ def sim(tmp_path_factory, ros_env):
     yield from start_node(tmp_path_factory, ros_env)
 
 
+def wait_paused(probe):
+    """Until /clock has stopped (the publish period in progress at the pause may still end)."""
+    import time
+    last = None
+    for _ in range(100):
+        now = sim_now(probe)
+        if now == last:
+            return
+        last = now
+        time.sleep(0.3)
+    raise AssertionError('/clock does not stop after pausing')
+
+
 def state(probe):
     res = probe.call(GetSimulationState, 'get_simulation_state')
     assert res.result.result == OK
@@ -83,8 +96,7 @@ def test_step_simulation_only_when_paused(sim):
     assert res.result.result == Result.RESULT_OPERATION_FAILED        # playing
     assert set_state(probe, SimulationState.STATE_PAUSED).result == OK
     try:
-        wait_n = len(probe.messages('/clock'))
-        probe.wait_for(lambda: len(probe.messages('/clock')) >= wait_n, 5)
+        wait_paused(probe)
         t0 = sim_now(probe)
         res = probe.call(StepSimulation, 'step_simulation', StepSimulation.Request(steps=40))
         assert res.result.result == OK, res.result.error_message
@@ -160,10 +172,10 @@ def test_get_and_set_entity_state(sim):
     odom = probe.last('/odom').pose.pose.position
     assert res.state.pose.position.x == pytest.approx(odom.x, abs=0.05)
 
-    def set_pose(x, y, yaw, **twist):
+    def set_pose(px, py, yaw, **twist):
         req = SetEntityState.Request(entity=ROVER)
         req.state.header.frame_id = 'odom'
-        req.state.pose.position.x, req.state.pose.position.y = x, y
+        req.state.pose.position.x, req.state.pose.position.y = px, py
         req.state.pose.orientation.z = math.sin(yaw / 2)
         req.state.pose.orientation.w = math.cos(yaw / 2)
         for k, v in twist.items():
