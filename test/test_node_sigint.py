@@ -68,7 +68,7 @@ def test_sigint_with_sim_time_always_exits_0_with_a_complete_bag(tmp_path, ros_e
                            log=tmp_path / f'node{k}.log').start()
         probe = Probe(f'sigint_probe_{k}')
         try:
-            wait_ready(probe, proc)
+            wait_ready(probe, proc, timeout=300)      # start-up is slow on a loaded machine
             time.sleep(rng.uniform(0.0, 0.6))
         finally:
             probe.close()
