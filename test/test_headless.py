@@ -72,8 +72,12 @@ def test_layout_and_summary_file(quick):
 
 def test_topics_and_types_match_the_node_table(quick):
     result, (msgs, types), _ = quick
+    from terrasim_ros.core.rover import load_rover
+    from terrasim_ros.sensor_messages import SensorSuite
+    sensors = SensorSuite(load_rover('el_dorado_ii')).topics()    # the node's default sensors
     expected = {rm.resolve_topic(s.name): s.type_name
-                for s in rm.topic_table(result.series.wheel_names) if s.name != rm.DIAGNOSTICS}
+                for s in rm.topic_table(result.series.wheel_names, extra=sensors)
+                if s.name != rm.DIAGNOSTICS}
     expected['/' + headless.EXTERNAL_FORCE_TOPIC] = 'geometry_msgs/msg/WrenchStamped'
     assert types == expected
     for topic in expected:
