@@ -44,8 +44,12 @@ done
 
 mkdir -p "$build"
 # colcon-cmake runs make with -l <cores>, which on a loaded machine drops to one
-# job at a time; ask for the cores explicitly instead.
-export MAKEFLAGS=${MAKEFLAGS:--j$(nproc)}
+# job at a time, and adds nothing when MAKEFLAGS is set (as under `make
+# install`): ask for the cores explicitly.
+case " ${MAKEFLAGS:-} " in
+  *-j*|*jobserver*) ;;
+  *) export MAKEFLAGS="${MAKEFLAGS:-} -j$(nproc)" ;;
+esac
 log="$build/build.log"
 start=$SECONDS
 if ! colcon --log-base "$build/log" build --merge-install --install-base "$venv" \
