@@ -47,3 +47,20 @@ steering: []
 command_limits:
   linear:  {max_velocity: 0.6, max_acceleration: 0.5, max_deceleration: 0.5, max_jerk: 5.0}   # m/s, m/s^2, m/s^3
   angular: {max_velocity: 2.0, max_acceleration: 1.5, max_deceleration: 1.5, max_jerk: 15.0}  # rad/s, rad/s^2, rad/s^3
+# Simulated sensors (core/sensors.py; topics imu and wheel_odom).  The IMU sits
+# at the base_link origin.  Values: the parts' data sheets, typical values.
+sensors:
+  imu:
+    part: Bosch Sensortec BMI088 (data sheet BST-BMI088-DS001, typical values)
+    rate: 50.0                     # Hz (at most the publish rate)
+    accel_noise_density: 1.716e-3  # (m/s^2)/sqrt(Hz) = 175 ug/sqrt(Hz)
+    accel_bias: 0.196              # m/s^2, 1-sigma turn-on offset = 20 mg
+    gyro_noise_density: 2.443e-4   # (rad/s)/sqrt(Hz) = 0.014 deg/s/sqrt(Hz)
+    gyro_bias: 0.01745             # rad/s, 1-sigma zero-rate offset = 1 deg/s
+    seed: 0
+  wheel_encoders:
+    part: US Digital E5 optical encoder, 1024 CPR (4096 quadrature counts per turn)
+    counts_per_revolution: 4096
+    rate: 50.0                     # Hz
+    slip_std: 0.1                  # assumed: speed error / speed on loose sand
+    skid_std: 0.3                  # assumed: yaw-rate error / yaw rate (skid)

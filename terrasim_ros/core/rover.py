@@ -502,7 +502,7 @@ def _get(file, mapping, key, element, kind=float, default=None, required=False, 
 
 
 _TOP_KEYS = {'name', 'urdf', 'drive', 'couplings', 'wheels', 'steering', 'description',
-             'command_limits'}
+             'command_limits', 'sensors'}   # sensors: read by core/sensors.py (IMU, wheel encoders)
 _LIMIT_KEYS = {'max_velocity', 'max_acceleration', 'max_deceleration', 'max_jerk'}
 _WHEEL_KEYS = {'name', 'link', 'joint', 'radius', 'width', 'lug_height', 'lug_count',
                'shearing_radius', 'deformation_radius', 'max_torque', 'max_speed', 'kp', 'ki'}
