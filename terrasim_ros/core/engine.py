@@ -1036,3 +1036,69 @@ class Simulator:
             commanded_wheel_speeds=_frozen(self._cmd_w), commanded_steering=_frozen(self._cmd_s),
             steering_names=tuple(m.steering_names), steering_torques=_frozen(info['tau_s']),
             external_force=_frozen(self._f_ext), energy_used=float(self._energy))
+
+    # ------------------------------------------------------------ state injection
+    def set_state(self, state: _dyn.RoverState, *, plastic_sinkage=None, wheel_torques=None,
+                  slip=None, skid=None) -> None:
+        """Install a rover state (e.g. from telemetry) at a step boundary (issue 9).
+
+        ``state``: a :class:`RoverState` (base pose, inertial twist, reduced
+        ``q``/``qdot``), finite; the quaternion is normalised.  Time, step
+        count, energy and commands carry on; set the commands that act from
+        now on *before* calling this.  The hidden states are made consistent:
+
+        * steering servo references at the current steering angles;
+        * wheel-motor integrators such that, at the current command and wheel
+          speed, each motor gives ``wheel_torques`` (nw,) N m (e.g. the
+          JointState effort; default 0 = the integrators zeroed);
+        * soil memory ``z_max`` = ``plastic_sinkage`` (nw,) m (default: the
+          geometric sinkage of this state, i.e. on the loading curve), ``F_max``
+          the loading-curve normal force there; static-friction anchors released;
+        * transient slip/skid = ``slip``/``skid`` (nw,) (default: the
+          instantaneous values of this state), travel direction from the motion;
+        * the mean normal force from this state's contact forces.
+
+        Bad input raises :class:`CommandError` and changes nothing.
+        """
+        m, nw = self.model, self.nw
+        shapes = dict(base_position=3, base_quaternion=4, q=m.nq, base_linear_velocity=3,
+                      base_angular_velocity=3, qdot=m.nq)
+        try:
+            arrays = {k: np.array(getattr(state, k), dtype=float).reshape(n) for k, n in shapes.items()}
+        except (AttributeError, TypeError, ValueError) as exc:
+            raise CommandError(f'set_state: state must be a RoverState with shapes {shapes}: {exc}') from None
+        bad = [k for k, a in arrays.items() if not np.all(np.isfinite(a))]
+        if bad or not np.linalg.norm(arrays['base_quaternion']) > 1e-9:
+            raise CommandError(f'set_state: non-finite or zero field(s) {bad or ["base_quaternion"]}')
+        arrays['base_quaternion'] /= np.linalg.norm(arrays['base_quaternion'])
+        extra = {}
+        for name, value in (('plastic_sinkage', plastic_sinkage), ('wheel_torques', wheel_torques),
+                            ('slip', slip), ('skid', skid)):
+            if value is not None:
+                extra[name] = _vector(f'set_state: {name}', value, nw)
+        self._state = _dyn.RoverState(**arrays)
+        st = self._state
+        self._servos.reset(m.coupling[self._steer_full] @ st.q if self.ns else np.zeros(0))
+        mo = self._motors
+        tau = extra.get('wheel_torques', np.zeros(nw))
+        err = np.clip(self._cmd_w, -mo.max_speed, mo.max_speed) - st.qdot[self._wheel_red]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            integral = np.where(mo.ki > 0, (tau - mo.kp * err) / np.where(mo.ki > 0, mo.ki, 1.0), 0.0)
+        mo.integral = np.clip(integral, -mo._i_max, mo._i_max)
+        sc = self._soilc
+        sc.reset()
+        self._split = False
+        self._fn_prev = np.full(nw, self._weight / nw)
+        self._w_bar = float(self._fn_prev.sum()) / nw
+        info = self._evaluate(st, update=False)[0]
+        sc.z_max = np.maximum(extra.get('plastic_sinkage', np.maximum(info['z'], 0.0)), 0.0)
+        self._slip_eff = extra['slip'] if 'slip' in extra else np.array(info['slip_inst'], dtype=float)
+        self._skid_eff = extra['skid'] if 'skid' in extra else np.array(info['skid_inst'], dtype=float)
+        self._dir_eff = np.array(info['dir_inst'], dtype=float)
+        self._slip_t, self._dir_t = self._slip_eff.copy(), self._dir_eff.copy()
+        for _ in range(2):      # F_max and the mean normal force at this state's sinkages
+            info = self._evaluate(st, update=False)[0]
+            sc.f_max = np.where(sc.z_max > 0.0, np.array(info['fn_load'], dtype=float), 0.0)
+            self._fn_prev = np.array(info['fn'], dtype=float)
+            self._w_bar = float(self._fn_prev.sum()) / nw
+        self._last = self._evaluate(st, update=False)[0]
