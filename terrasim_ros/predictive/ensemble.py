@@ -1,0 +1,198 @@
+"""Ensemble members (perturbed soil and map), the rollout of one member, the backend.
+
+A *member* is a shadow :class:`~terrasim_ros.core.engine.Simulator` on the
+operator's knowledge: member 0 the nominal soil and DEM, members 1..N-1 with
+soil parameters scaled by ``1 + spread * u`` (``u`` standard normal clipped to
+[-2, 2], per member, seeded) and DEM heights plus smooth noise (standard
+deviation ``dem_noise`` m, correlation length ``dem_correlation`` m).
+
+:func:`rollout` sets a member to a telemetry state, walks the command
+:class:`~terrasim_ros.predictive.commands.Schedule` forward and samples the
+pose and the risk quantities on a time grid.  A SimulationError ends the
+member's rollout: it is marked failed (immobilised from that time on), and
+its last good pose is held.
+
+:class:`SerialBackend` runs the members one after the other in this process.
+A batched backend (issue 10) implements the same ``run(requests)`` and slots
+in through ``Predictor(backend=...)``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from terrasim_ros.core.engine import SimulationError, Simulator
+from terrasim_ros.core.terrain import DEM
+from terrasim_ros.predictive.commands import Schedule, ScheduleCursor
+
+#: relative spread keys -> Soil fields they scale (K_s scales k_c and k_phi together)
+SOIL_KEYS = {'K_s': ('k_c', 'k_phi'), 'n0': ('n0',), 'n1': ('n1',), 'c': ('cohesion',),
+             'phi': ('friction_angle',), 'k': ('k', 'k_y')}
+
+
+def perturbed_soil(soil, spread: dict, rng: np.random.Generator):
+    """A copy of ``soil`` with each field group of ``spread`` {key: relative sd} scaled."""
+    changes = {}
+    for key, rel in spread.items():
+        if key not in SOIL_KEYS:
+            raise ValueError(f'soil spread: unknown key {key!r} (known: {sorted(SOIL_KEYS)})')
+        f = 1.0 + float(rel) * float(np.clip(rng.standard_normal(), -2.0, 2.0))
+        f = max(f, 0.05)
+        for name in SOIL_KEYS[key]:
+            changes[name] = getattr(soil, name) * f
+    if 'friction_angle' in changes:
+        changes['friction_angle'] = min(changes['friction_angle'], math.radians(60.0))
+    return dataclasses.replace(soil, name=f'{soil.name}~', **changes)
+
+
+def noisy_dem(dem: DEM, sigma: float, correlation: float, rng: np.random.Generator) -> DEM:
+    """``dem`` plus smooth height noise: white noise (sd ``sigma`` m) on a grid of
+    spacing ``correlation`` m, bilinearly interpolated onto the DEM's grid."""
+    if sigma <= 0.0:
+        return dem
+    ny, nx = dem.heights.shape
+    res = float(dem.resolution)
+    step = max(correlation, res)
+    cx = int(math.ceil((nx - 1) * res / step)) + 2
+    cy = int(math.ceil((ny - 1) * res / step)) + 2
+    coarse = rng.standard_normal((cy, cx)) * sigma
+    u = np.arange(nx) * res / step
+    v = np.arange(ny) * res / step
+    i0, j0 = np.floor(v).astype(int), np.floor(u).astype(int)
+    fv, fu = (v - i0)[:, None], (u - j0)[None, :]
+    c = coarse
+    h = ((1 - fv) * (1 - fu) * c[i0][:, j0] + (1 - fv) * fu * c[i0][:, j0 + 1]
+         + fv * (1 - fu) * c[i0 + 1][:, j0] + fv * fu * c[i0 + 1][:, j0 + 1])
+    return DEM(np.asarray(dem.heights) + h, dem.origin, dem.resolution, source=f'{dem.source}~noise')
+
+
+@dataclass(frozen=True)
+class RolloutRequest:
+    """One member's task: start at ``state``/``extras`` at rover time ``t0`` (s),
+    follow ``schedule`` and sample at ``times`` (k,) s (>= t0, ascending)."""
+    member: int
+    state: object
+    extras: dict
+    t0: float
+    schedule: Schedule
+    times: np.ndarray
+
+
+@dataclass
+class RolloutResult:
+    """Samples (k,) of one member at the requested times.
+
+    ``pose`` (k, 7) [x, y, z, qx, qy, qz, qw]; ``twist`` (k, 6) base-frame
+    [v, w]; ``tilt`` (k,) rad (body z from vertical); ``sinkage_ratio`` (k,)
+    max over wheels of sinkage / radius; ``slip`` (k,) max |slip|;
+    ``speed`` (k,) horizontal speed m/s; ``commanded_speed`` (k,) mean
+    |commanded wheel rim speed| m/s; ``failed_at`` (s) the time of a
+    SimulationError (inf = none) and ``error`` its text.
+    """
+    member: int
+    times: np.ndarray
+    pose: np.ndarray
+    twist: np.ndarray
+    tilt: np.ndarray
+    sinkage_ratio: np.ndarray
+    slip: np.ndarray
+    speed: np.ndarray
+    commanded_speed: np.ndarray
+    failed_at: float = math.inf
+    error: str = ''
+    steps: int = 0
+
+
+def rollout(sim: Simulator, req: RolloutRequest) -> RolloutResult:
+    """Run one member (see the module docstring)."""
+    from terrasim_ros.core.spatial import quat_to_matrix
+    k = len(req.times)
+    out = RolloutResult(req.member, np.asarray(req.times, dtype=float), np.zeros((k, 7)),
+                        np.zeros((k, 6)), np.zeros(k), np.zeros(k), np.zeros(k), np.zeros(k),
+                        np.zeros(k))
+    dt = sim.dt
+    r = np.asarray(sim.model.wheel_radius, dtype=float)
+    sim.set_wheel_speeds(np.zeros(sim.nw))          # as after a reset: no command yet
+    sim.set_steering(np.zeros(sim.ns))
+    cursor = ScheduleCursor(req.schedule, sim, req.t0)
+    sim.set_state(req.state, **req.extras)
+    n_done = 0
+    last = None
+
+    def sample(i, snap):
+        R = quat_to_matrix(snap.base_quaternion)
+        out.pose[i, :3] = snap.base_position
+        out.pose[i, 3:] = snap.base_quaternion
+        out.twist[i, :3] = R.T @ snap.base_linear_velocity
+        out.twist[i, 3:] = R.T @ snap.base_angular_velocity
+        out.tilt[i] = math.acos(max(-1.0, min(1.0, R[2, 2])))
+        out.sinkage_ratio[i] = float(np.max(np.asarray(snap.sinkage) / r))
+        out.slip[i] = float(np.max(np.abs(snap.slip))) if len(snap.slip) else 0.0
+        out.speed[i] = float(np.hypot(*snap.base_linear_velocity[:2]))
+        out.commanded_speed[i] = float(np.mean(np.abs(snap.commanded_wheel_speeds) * r))
+
+    for i, t in enumerate(out.times):
+        target = int(round((t - req.t0) / dt))
+        if math.isfinite(out.failed_at):
+            out.pose[i], out.twist[i] = out.pose[i - 1] if i else 0.0, 0.0
+            for a in (out.tilt, out.sinkage_ratio, out.slip, out.commanded_speed):
+                a[i] = a[i - 1] if i else 0.0
+            continue
+        try:
+            while n_done < target:
+                cursor.advance(req.t0 + n_done * dt)
+                sim.step(1)
+                n_done += 1
+            last = sim.snapshot()
+        except SimulationError as exc:
+            out.failed_at = req.t0 + n_done * dt
+            out.error = str(exc)
+            last = last if last is not None else sim.snapshot()
+        sample(i, last)
+        if math.isfinite(out.failed_at):
+            out.speed[i] = 0.0
+    out.steps = n_done
+    return out
+
+
+class Members:
+    """The shadow Simulators of an ensemble on the operator's rover, soil and DEM.
+
+    ``ensemble`` (>= 1) members; ``soil_spread`` {key: relative sd} (keys of
+    :data:`SOIL_KEYS`); ``dem_noise`` (m), ``dem_correlation`` (m); ``dt``
+    (s) of the nominal member, ``ensemble_dt`` (s) of the others; ``seed``.
+    """
+
+    def __init__(self, rover, soil, terrain, *, ensemble: int = 1, soil_spread=None,
+                 dem_noise: float = 0.0, dem_correlation: float = 1.0, dt: float = 0.005,
+                 ensemble_dt: Optional[float] = None, seed: int = 0):
+        if int(ensemble) < 1:
+            raise ValueError(f'ensemble must be >= 1 member, got {ensemble!r}')
+        nominal = Simulator(rover, soil, terrain, dt=dt)
+        self.sims = [nominal]
+        rng = np.random.default_rng(seed)
+        spread = dict(soil_spread or {})
+        for _ in range(1, int(ensemble)):
+            s = perturbed_soil(nominal.soil, spread, rng)
+            d = noisy_dem(nominal.terrain, float(dem_noise), float(dem_correlation), rng)
+            self.sims.append(Simulator(nominal.model, s, d, dt=ensemble_dt or dt))
+
+    def __len__(self) -> int:
+        return len(self.sims)
+
+    @property
+    def nominal(self) -> Simulator:
+        return self.sims[0]
+
+
+class SerialBackend:
+    """Runs the requests one member after another in this process."""
+
+    name = 'serial'
+
+    def run(self, members: Members, requests: Sequence[RolloutRequest]) -> list:
+        return [rollout(members.sims[r.member], r) for r in requests]
