@@ -170,6 +170,6 @@ class ScheduleCursor:
     def _check_timeout(self, t: float) -> None:
         s = self.s
         if (not self.timed_out and s.timeout > 0.0 and t < s.timeout_until - self.eps
-                and t - self.last_arrival >= s.timeout - self.eps):
+                and t - self.last_arrival >= s.timeout):
             self.sim.set_wheel_speeds(np.zeros(self.sim.nw))
             self.timed_out = True

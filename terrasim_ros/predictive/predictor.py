@@ -49,7 +49,8 @@ class PredictorConfig:
     ``max_tilt_ratio`` (tilt / static stability limit); immobilisation when a
     member's horizontal speed stays below ``stall_fraction`` of its
     commanded rim speed (> ``stall_min_speed`` m/s) for ``stall_time`` s, or
-    it fails; ``stale_after`` (s) telemetry age that marks a prediction stale.
+    it fails; ``stale_after`` (s) telemetry age beyond the downlink delay that
+    marks a prediction stale.
     """
     horizon: float = 10.0
     sample_dt: float = 0.1
@@ -112,7 +113,7 @@ class Prediction:
     ``committed`` = ``nominal[:i_eff+1]``, ``path`` = ``nominal[i_eff:]``;
     ``effect_pose`` (7,) and ``effect_twist`` (6,) (base frame) at ``t_eff``;
     ``envelope_radius`` (k,) m about the nominal xy; ``failed`` (N,) bool;
-    ``risk``; ``stale`` (telemetry older than ``stale_after``);
+    ``risk``; ``stale`` (telemetry older than the downlink delay + ``stale_after``);
     ``wall_s`` (s) the tick's wall time; ``member_steps`` engine steps run.
     """
     now: float
@@ -216,14 +217,17 @@ class Predictor:
 
     # ---------------------------------------------------------------- ticks
     def predict(self, telemetry: Telemetry, history, now: float, uplink: float, *,
-                horizon: Optional[float] = None, plan: Sequence = ()) -> Prediction:
+                horizon: Optional[float] = None, plan: Sequence = (),
+                downlink: Optional[float] = None) -> Prediction:
         """One tick (see the module docstring).
 
         ``history``: a :class:`CommandHistory` or a sequence of
         :class:`CommandEvent`; ``now`` (s, rover clock), ``uplink`` (s, >= 0);
         ``plan``: what-if commands ``[(duration s, kind, values)]`` executed
         one after another from ``t_eff`` instead of continuing the newest
-        command (the last one is held to the horizon's end).
+        command (the last one is held to the horizon's end); ``downlink`` (s,
+        default = ``uplink``) the expected telemetry delay: the prediction is
+        stale when the sample is older than ``downlink + stale_after``.
         Raises :class:`TelemetryError` for an unusable sample.
         """
         wall0 = time.perf_counter()
@@ -265,13 +269,14 @@ class Predictor:
         radius = dev.max(axis=0) + cfg.envelope_margin
         risk = self._risk(results, times, float(now))
         age = float(now) - t_tel
+        expected = float(uplink if downlink is None else downlink)
         return Prediction(float(now), t_tel, t_eff, times, i_eff, poses, results[0].twist[i_eff].copy(),
-                          radius, failed, risk, age > cfg.stale_after, age,
+                          radius, failed, risk, age > expected + cfg.stale_after, age,
                           time.perf_counter() - wall0, int(sum(r.steps for r in results)),
                           tuple(r.error for r in results if r.error))
 
     def what_if(self, telemetry: Telemetry, history, now: float, uplink: float, plan: Sequence, *,
-                horizon: float = 0.0) -> Prediction:
+                horizon: float = 0.0, downlink: Optional[float] = None) -> Prediction:
         """One-call what-if for planners: the prediction if the operator sends ``plan``
         = [(duration s, kind, values)] now (``horizon`` 0 = the plan's duration)."""
         if not plan:
@@ -279,7 +284,8 @@ class Predictor:
         for item in plan:
             if len(item) != 3 or not (math.isfinite(float(item[0])) and float(item[0]) >= 0):
                 raise ValueError(f'what_if: bad plan item {item!r} (want (duration >= 0 s, kind, values))')
-        return self.predict(telemetry, history, now, uplink, horizon=horizon, plan=plan)
+        return self.predict(telemetry, history, now, uplink, horizon=horizon, plan=plan,
+                            downlink=downlink)
 
     # ---------------------------------------------------------------- helpers
     def _grid(self, t0: float, t_eff: float, t_end: float) -> np.ndarray:
