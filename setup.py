@@ -38,6 +38,8 @@ setup(
         'console_scripts': [
             'simulator = terrasim_ros.node:main',
             'terrasim = terrasim_ros.cli:main',
+            'predictor = terrasim_ros.predictor_node:main',
+            'delay_relay = terrasim_ros.delay_relay:main',
         ],
     },
 )
