@@ -15,7 +15,7 @@ keeps the newest telemetry (``odom``, ``joint_states``, per-wheel
 
 What-if for planners: a trajectory_msgs/MultiDOFJointTrajectory on
 ``predicted/what_if/request`` (see :func:`~terrasim_ros.predictive_messages.plan_from_trajectory`)
-is answered on ``predicted/what_if/path`` (Path), ``predicted/what_if/envelope``
+is answered at the next tick on ``predicted/what_if/path`` (Path), ``predicted/what_if/envelope``
 (MarkerArray) and ``predicted/what_if/risk`` (DiagnosticArray), each with the
 request's ``header.stamp`` (the request id) in its header.
 
@@ -139,8 +139,11 @@ class PredictorNode(Node):
             lambda m: self._command(None, WHEELS, m.data), cmd_qos)
         sub(Float64MultiArray, 'steering_position_controller/commands',
             lambda m: self._command(None, STEERING, m.data), cmd_qos)
-        self.create_subscription(MultiDOFJointTrajectory, 'predicted/what_if/request', self._on_what_if,
-                                 QoSProfile(depth=10), callback_group=work)
+        # what-if requests are queued here and answered by the tick (which owns the shadow engines)
+        self._what_if = deque(maxlen=10)
+        self.create_subscription(MultiDOFJointTrajectory, 'predicted/what_if/request',
+                                 lambda m: self._what_if.append(m), QoSProfile(depth=10),
+                                 callback_group=inputs)
         out = QoSProfile(depth=5)
         self.pub = {k: self.create_publisher(t, f'predicted/{k}', out) for k, t in (
             ('committed_path', Path), ('path', Path), ('odom', Odometry), ('envelope', MarkerArray),
@@ -248,6 +251,8 @@ class PredictorNode(Node):
 
     # ------------------------------------------------------------------ ticks
     def _tick(self):
+        while self._what_if:
+            self._on_what_if(self._what_if.popleft())
         now = self._now()
         uplink, downlink = self.latencies()
         try:

@@ -20,7 +20,7 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from builtin_interfaces.msg import Duration, Time  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
 from nav_msgs.msg import Odometry, Path  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -173,3 +173,113 @@ def test_delay_relay_delays_and_drops(tmp_path, ros_env):
         probe.close()
         codes = [p.stop() for p in procs]
     assert codes == [0, 0], [p.output()[-2000:] for p in procs]
+
+
+def _t(stamp):
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def test_end_to_end_through_relays(tmp_path, ros_env):
+    """Simulator as the remote rover, 0.75 s each way: the predictor's pose at the
+    moment a command sent now takes effect is closer to the rover's own odometry at
+    that stamp than the delayed telemetry is; a what-if request is answered."""
+    L = 0.75
+    sim = NodeProcess({'terrain': 'flat', 'real_time_factor': 1.0, 'publish_rate': 20.0,
+                       'cmd_timeout': 0.5}, env=ros_env, log=tmp_path / 'sim.log',
+                      namespace='/rover')
+    up = NodeProcess({'topics': ['/operator/cmd_vel /rover/cmd_vel geometry_msgs/msg/Twist'],
+                      'latency': L, 'use_sim_time': True}, command=RELAY, env=ros_env,
+                     log=tmp_path / 'up.log', namespace='/uplink')
+    down = NodeProcess({'topics': ['/rover/odom /operator/odom nav_msgs/msg/Odometry',
+                                   '/rover/joint_states /operator/joint_states sensor_msgs/msg/JointState'],
+                        'latency': L, 'use_sim_time': True}, command=RELAY, env=ros_env,
+                       log=tmp_path / 'down.log', namespace='/downlink')
+    pred = NodeProcess({'terrain': 'flat', 'ensemble': 2, 'horizon': 2.0, 'rate': 1.0,
+                        'use_sim_time': True}, command=PREDICTOR, env=ros_env,
+                       log=tmp_path / 'pred.log', namespace='/operator')
+    procs = [sim, up, down, pred]
+    for p in procs:
+        p.start()
+    probe = Probe('e2e_probe', target='/rover/terrasim')
+    outs = lambda: '\n'.join(p.output()[-1500:] for p in procs)  # noqa: E731
+    try:
+        probe.subscribe('/rover/odom', Odometry)
+        probe.subscribe('/operator/odom', Odometry)
+        probe.subscribe('/operator/predicted/odom', Odometry)
+        probe.subscribe('/operator/predicted/path', Path)
+        probe.subscribe('/operator/predicted/committed_path', Path)
+        probe.subscribe('/operator/predicted/envelope', MarkerArray)
+        probe.subscribe('/operator/diagnostics', DiagnosticArray)
+        probe.subscribe('/operator/predicted/what_if/path', Path)
+        probe.subscribe('/operator/predicted/what_if/risk', DiagnosticArray)
+        wait_ready(probe, sim)
+        cmd = probe.publisher('/operator/cmd_vel', Twist)
+        tw = Twist()
+        tw.linear.x = 0.15
+        deadline = time.monotonic() + 150.0
+        good = []
+        while time.monotonic() < deadline and len(good) < 2:
+            cmd.publish(tw)
+            time.sleep(0.1)
+            rover = probe.messages('/rover/odom')
+            for p in probe.messages('/operator/predicted/odom'):
+                t_eff = _t(p.header.stamp)
+                if t_eff < 4.0 or any(_t(g[0].header.stamp) == t_eff for g in good):
+                    continue            # wait until the rover has been driving for a while
+                at = [m for m in rover if abs(_t(m.header.stamp) - t_eff) < 0.03]
+                if at:
+                    good.append((p, at[0]))
+        assert len(good) >= 2, outs()
+        st = _wait_status(probe, '/operator/diagnostics', 'prediction', lambda s: 'predict_ms' in _values(s))
+        v = _values(st)
+        down_lat = float(v['downlink_latency'])
+        # auto: the measured odom age (the predictor's /clock may trail the relay's a little)
+        assert L - 0.1 <= down_lat < L + 0.5, v
+        for p, truth in good:
+            err = math.hypot(p.pose.pose.position.x - truth.pose.pose.position.x,
+                             p.pose.pose.position.y - truth.pose.pose.position.y)
+            # the delayed telemetry shown at that moment lags by the round trip
+            delayed = 0.15 * 2 * L
+            assert err < 0.5 * delayed, (err, delayed, outs())
+        path = probe.last('/operator/predicted/path')
+        committed = probe.last('/operator/predicted/committed_path')
+        assert len(path.poses) >= 20 and len(committed.poses) >= 10
+        assert path.header.frame_id == 'odom'
+        assert _t(path.poses[-1].header.stamp) - _t(path.poses[0].header.stamp) == pytest.approx(2.0, abs=0.11)
+        env = probe.last('/operator/predicted/envelope')
+        assert {m.id for m in env.markers} == {0, 1, 2, 3}
+        # what-if: 2 s at 0.3 m/s, answered with the request's stamp
+        req = MultiDOFJointTrajectory()
+        req.header.stamp = Time(sec=424242, nanosec=7)
+        for t, vx in ((0.0, 0.3), (2.0, 0.0)):
+            pt = MultiDOFJointTrajectoryPoint(time_from_start=Duration(sec=int(t)))
+            tv = Twist()
+            tv.linear.x = vx
+            pt.velocities = [tv]
+            req.points.append(pt)
+        wpub = probe.publisher('/operator/predicted/what_if/request', MultiDOFJointTrajectory)
+        bad = MultiDOFJointTrajectory()
+        bad.header.stamp = Time(sec=515151)
+        probe.wait_for(lambda: wpub.get_subscription_count() > 0, 30.0, 'what-if subscriber')
+        wpub.publish(req)
+        wpub.publish(bad)
+        ids = lambda topic: {m.header.stamp.sec for m in probe.messages(topic)}  # noqa: E731
+        try:
+            probe.wait_for(lambda: 424242 in ids('/operator/predicted/what_if/path')
+                           and 515151 in ids('/operator/predicted/what_if/risk'), 120.0, 'what-if answers')
+        except TimeoutError as exc:
+            raise AssertionError(f"{exc}: {ids('/operator/predicted/what_if/path')} "
+                                 f"{ids('/operator/predicted/what_if/risk')}\n{outs()}") from None
+        wpath = [m for m in probe.messages('/operator/predicted/what_if/path') if m.header.stamp.sec == 424242][0]
+        travel = math.hypot(wpath.poses[-1].pose.position.x - wpath.poses[0].pose.position.x,
+                            wpath.poses[-1].pose.position.y - wpath.poses[0].pose.position.y)
+        assert 0.3 < travel < 0.7                       # 2 s at 0.3 m/s, slip and spin-up
+        risks = {m.header.stamp.sec: m.status[0] for m in probe.messages('/operator/predicted/what_if/risk')}
+        assert risks[515151].level == DiagnosticStatus.ERROR and 'no points' in risks[515151].message
+        wv = _values(risks[424242])
+        assert float(wv['peak_slip']) > 0 and float(wv['stability_limit_deg']) > 10
+        assert all(p.alive() for p in procs), outs()
+    finally:
+        probe.close()
+        codes = [p.stop() for p in reversed(procs)]
+    assert codes == [0, 0, 0, 0], outs()

@@ -46,7 +46,9 @@ class PredictorConfig:
     the rover's command timeout inside the committed window (0 = none);
     ``envelope_margin`` (m) added to the ensemble spread; risk limits:
     ``max_sinkage_ratio`` (sinkage / wheel radius), ``max_slip`` (-),
-    ``max_tilt_ratio`` (tilt / static stability limit); immobilisation when a
+    ``max_tilt_ratio`` (tilt / static stability limit), the slip limit only
+    when exceeded for ``slip_time`` s on end (spin-up transients are not a
+    hazard); immobilisation when a
     member's horizontal speed stays below ``stall_fraction`` of its
     commanded rim speed (> ``stall_min_speed`` m/s) for ``stall_time`` s, or
     it fails; ``stale_after`` (s) telemetry age beyond the downlink delay that
@@ -68,6 +70,7 @@ class PredictorConfig:
     stall_fraction: float = 0.2
     stall_min_speed: float = 0.02
     stall_time: float = 1.0
+    slip_time: float = 0.5
     stale_after: float = 1.0
     seed: int = 0
 
@@ -193,6 +196,14 @@ def static_stability_limit(model) -> float:
     return math.atan2(dmin, max(h, 1e-6))
 
 
+def _persistent(mask: np.ndarray, duration: float, dt: float) -> np.ndarray:
+    """``mask`` (k,) bool reduced to the samples at which it has held for ``duration`` s
+    (``round(duration / dt)`` samples) on end; the first such sample is the violation time."""
+    n = max(1, int(round(duration / dt)))
+    run = np.convolve(mask.astype(float), np.ones(n), mode='full')[:len(mask)]
+    return run >= n - 1e-9
+
+
 class Predictor:
     """Predicts the remote rover from delayed telemetry and the commands sent.
 
@@ -304,13 +315,11 @@ class Predictor:
         nominal = {}
         for r in results:
             checks = (('sinkage', r.sinkage_ratio > cfg.max_sinkage_ratio),
-                      ('slip', r.slip > cfg.max_slip),
+                      ('slip', _persistent(r.slip > cfg.max_slip, cfg.slip_time, cfg.sample_dt)),
                       ('tilt', r.tilt / lim > cfg.max_tilt_ratio))
             stalled = (r.commanded_speed > cfg.stall_min_speed) & \
                 (r.speed < cfg.stall_fraction * r.commanded_speed)
-            n = max(1, int(round(cfg.stall_time / cfg.sample_dt)))
-            run = np.convolve(stalled.astype(float), np.ones(n), mode='full')[:len(stalled)]
-            stall_idx = np.flatnonzero(run >= n)
+            stall_idx = np.flatnonzero(_persistent(stalled, cfg.stall_time, cfg.sample_dt))
             t_stall = times[stall_idx[0]] if stall_idx.size else math.inf
             t_stall = min(t_stall, r.failed_at)
             m_first, m_which = math.inf, ''
