@@ -23,7 +23,7 @@ export HOME ?= $(abspath .)
 export ROS_LOG_DIR ?= $(abspath build/ros_log)
 export MPLBACKEND := Agg
 
-.PHONY: all install test test-compat demo bench clean colcon-check
+.PHONY: all install test test-compat demo demo-predictive bench-predictive bench clean colcon-check
 
 all: test
 
@@ -51,6 +51,13 @@ test-compat:
 
 demo: $(STAMP)
 	$(VENV)/bin/terrasim demo --out out/demo
+
+# Predictive display through a 2.56 s round trip (simulator, relays, predictor nodes).
+demo-predictive: $(STAMP)
+	$(VENV)/bin/terrasim demo predictive --out out/predictive
+
+bench-predictive: $(STAMP)
+	$(PY) bench/predictive.py
 
 bench: $(STAMP)
 	$(PY) bench/dynamics.py

@@ -30,11 +30,16 @@ def register(subparsers):
     p = subparsers.add_parser(
         'demo', help='run the simulator node with a scripted driver, record a bag, plot it',
         description=__doc__.split('\n\n')[1] if __doc__ else None)
+    p.add_argument('which', nargs='?', choices=('simulator', 'predictive'), default='simulator',
+                   help="'predictive': the predictive display through a delayed link "
+                        '(terrasim_ros/commands/demo_predictive.py)')
     p.add_argument('--out', default='out/demo', help='output directory (default: out/demo)')
     p.add_argument('--terrain', default='random:0',
                    help="terrain spec (default: random:0, the default random rough terrain)")
     p.add_argument('--real-time-factor', type=float, default=1.0,
                    help='real-time factor of the simulator (default 1; 0 = as fast as possible)')
+    from terrasim_ros.commands import demo_predictive
+    demo_predictive.add_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -61,6 +66,9 @@ def _stop(proc, name, timeout=20.0):
 
 def run(args) -> int:
     """Run the demo; return 0 when the bag and plots were written."""
+    if getattr(args, 'which', 'simulator') == 'predictive':
+        from terrasim_ros.commands import demo_predictive
+        return demo_predictive.run(args)
     out = Path(args.out).expanduser().resolve()
     bags = out / 'bags'
     plots_dir = out / 'plots'
