@@ -47,6 +47,7 @@ def write_world(out: Path) -> dict:
     soil = out / 'operator_soil.yaml'
     soil.write_text('\n'.join([
         f'name: {s.name}', 'description: the operator estimate of soil A (terrasim demo predictive)',
+        'sources:', '  - "toyoura_slope with the errors of terrasim_ros.predictive.course.OPERATOR_SOIL_ERROR"',
         f'K_s: {s.k_phi!r}' if s.k_c == 0.0 else f'k_c: {s.k_c!r}\nk_phi: {s.k_phi!r}',
         f'n0: {s.n0!r}', f'n1: {s.n1!r}', f'cohesion: {s.cohesion!r}',
         f'friction_angle_deg: {math.degrees(s.friction_angle)!r}', f'k: {s.k!r}', f'k_y: {s.k_y!r}',
@@ -83,6 +84,12 @@ def figure(path: Path, *, true_xy, delayed_xy, snapshots, title: str) -> Path:
             ax.add_patch(plt.Circle((cx, cy), r, color=c, fill=False, lw=0.4, alpha=0.5))
         ax.add_patch(plt.Circle(eff[:2], eff[2], color=c, fill=True, alpha=0.35,
                                 label='envelope at t_eff' if k == 0 else None))
+    pts = [true_xy] + ([delayed_xy] if len(delayed_xy) else []) + \
+        [np.asarray(a) for sn in snapshots for a in sn[:2] if len(a)]
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(axis=0) - 0.5, allp.max(axis=0) + 0.5
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
     ax.set_aspect('equal')
     ax.set_xlabel('x (m)')
     ax.set_ylabel('y (m)')
