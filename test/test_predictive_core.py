@@ -266,3 +266,34 @@ def test_static_stability_limit_against_a_box():
     d = min(com[0] - feet[:, 0].min(), feet[:, 0].max() - com[0],
             com[1] - feet[:, 1].min(), feet[:, 1].max() - com[1])
     assert static_stability_limit(m) == pytest.approx(math.atan2(d, h), rel=1e-9)
+
+
+def test_predictive_core_imports_no_ros():
+    import subprocess
+    import sys
+    code = ('import sys, pkgutil, importlib\n'
+            'import terrasim_ros.predictive as p\n'
+            'for m in pkgutil.iter_modules(p.__path__):\n'
+            '    importlib.import_module("terrasim_ros.predictive." + m.name)\n'
+            'bad = [m for m in sys.modules if m.split(".")[0] in ("rclpy", "nav_msgs", "geometry_msgs")]\n'
+            'assert not bad, bad\n')
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+
+
+def test_demo_world_files_round_trip(tmp_path):
+    """The files the demo hands to the nodes load back to the course's objects."""
+    from terrasim_ros.commands.demo_predictive import write_world
+    from terrasim_ros.core.soil import load_soil
+    from terrasim_ros.core.terrain import load_dem
+    from terrasim_ros.predictive import course
+    files = write_world(tmp_path)
+    soil, ref = load_soil(str(files['operator_soil'])), course.operator_soil()
+    for f in ('k_phi', 'k_c', 'n0', 'n1', 'cohesion', 'friction_angle', 'k', 'k_y', 'c_P1', 'c_M'):
+        assert getattr(soil, f) == pytest.approx(getattr(ref, f), rel=1e-12), f
+    coarse = load_dem(files['operator_dem'])
+    fine = load_dem(files['true_dem'])
+    assert coarse.resolution == pytest.approx(0.25) and fine.resolution == pytest.approx(0.05)
+    # block averages: the coarse map's mean height equals the fine map's over the same cells
+    assert float(np.mean(coarse.heights)) == pytest.approx(
+        float(np.mean(np.asarray(fine.heights)[:coarse.heights.shape[0] * 5, :coarse.heights.shape[1] * 5])))
