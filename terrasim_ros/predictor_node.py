@@ -162,8 +162,11 @@ class PredictorNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _warn(self, key: str, text: str) -> None:
-        with self._lock:
-            self.last_error = text
+        """Throttled warning; input problems (every ``key`` but 'stale') also become
+        the ``input`` status message."""
+        if key != 'stale':
+            with self._lock:
+                self.last_error = text
         self.get_logger().warning(text, throttle_duration_sec=2.0)
 
     def latencies(self) -> tuple:

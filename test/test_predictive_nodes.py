@@ -86,12 +86,13 @@ def _odom_at(snap, t, *, nan=False):
 def test_predictor_diagnoses_bad_input_and_keeps_running(tmp_path, ros_env, rest_snapshot):
     log = tmp_path / 'predictor.log'
     proc = NodeProcess({'terrain': 'flat', 'ensemble': 1, 'horizon': 1.0, 'rate': 4.0,
-                        'uplink_latency': 0.2, 'downlink_latency': 0.0, 'stale_after': 30.0},
+                        'uplink_latency': 0.2, 'downlink_latency': 0.0, 'stale_after': 1.0},
                        command=PREDICTOR, env=ros_env, log=log).start()
     probe = Probe('predictive_probe', target='/terrasim_predictor')
     try:
         probe.subscribe('/diagnostics', DiagnosticArray)
         probe.subscribe('/predicted/odom', Odometry)
+        probe.subscribe('/predicted/envelope', MarkerArray)
         odom = probe.publisher('/odom', Odometry)
         joints = probe.publisher('/joint_states', JointState)
         cmd = probe.publisher('/cmd_vel', Twist)
@@ -125,6 +126,11 @@ def test_predictor_diagnoses_bad_input_and_keeps_running(tmp_path, ros_env, rest
         st = _wait_status(probe, '/diagnostics', 'prediction', lambda s: 'predict_ms' in _values(s))
         v = _values(st)
         assert float(v['uplink_latency']) == pytest.approx(0.2)
+        # no newer telemetry: after stale_after the prediction is marked stale (warning + display)
+        _wait_status(probe, '/diagnostics', 'prediction', lambda s: _values(s).get('stale') == 'true'
+                     and 'stale' in s.message and s.level == DiagnosticStatus.WARN)
+        probe.wait_for(lambda: any(m.text == 'STALE' for arr in probe.messages('/predicted/envelope')
+                                   for m in arr.markers), 30.0, 'STALE marker')
         # unknown joints: the prediction is refused with a message naming them
         js2 = joint_state_message(rest_snapshot)
         js2.header.stamp = _stamp(time.time())
