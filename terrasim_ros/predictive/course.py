@@ -199,7 +199,7 @@ def run_headless(*, rtt: float = 2.56, ensemble: int = 16, horizon: float = 10.0
         log(f'  now={now:5.1f} s  model {t.err_model:.3f} m  dead-reckoning {t.err_deadreckoning:.3f} m  '
             f'delayed {t.err_delayed:.3f} m  inside={t.inside}  r={p.envelope_radius[p.i_eff]:.3f} m  '
             f'{1e3 * wall:.0f} ms ({len(pred.members)} members, {p.member_steps} steps)'
-            + (f'  failed={int(p.failed.sum())}' if p.failed.any() else ''))
+            + (f'  failed={int(p.failed.sum())} (first: {p.errors[0][:90]})' if p.failed.any() else ''))
         now += tick_every
     return truth, ticks, pred
 
