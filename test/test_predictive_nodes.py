@@ -14,7 +14,6 @@ import math
 import sys
 import time
 
-import numpy as np
 import pytest
 
 rclpy = pytest.importorskip('rclpy')

@@ -20,8 +20,6 @@ plays the same course without ROS (as the bench does).
 from __future__ import annotations
 
 import math
-import sys
-import time
 from pathlib import Path
 
 import numpy as np

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from terrasim_ros.commands.demo_predictive import _snapshot_of, figure, print_table, write_world
+from terrasim_ros.commands.demo_predictive import figure, print_table, write_world
 from terrasim_ros.predictive import course
 from terrasim_ros.predictive.baselines import dead_reckoning
 from terrasim_ros.predictive.commands import make_event
@@ -39,14 +39,12 @@ def run_nodes(args, out: Path) -> int:
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     files = write_world(out)
     half = 0.5 * float(args.rtt)
-    model_wheels = ('wheel_1_joint', 'wheel_2_joint', 'wheel_3_joint', 'wheel_4_joint')
     from terrasim_ros.core.rover import load_rover
     wheels = load_rover(course.ROVER).wheel_names
     down = ['/rover/odom /operator/odom nav_msgs/msg/Odometry',
             '/rover/joint_states /operator/joint_states sensor_msgs/msg/JointState']
     down += [f'/rover/wheels/{w}/{leaf} /operator/wheels/{w}/{leaf} std_msgs/msg/Float64'
              for w in wheels for leaf in ('sinkage', 'slip', 'skid_angle')]
-    del model_wheels
     logs = out / 'logs'
     logs.mkdir(exist_ok=True)
     relay = [sys.executable, '-m', 'terrasim_ros.delay_relay']

@@ -14,6 +14,8 @@ ROS-free core (imports no rclpy):
 ROS shell: :mod:`terrasim_ros.predictor_node` (executable ``predictor``) and
 :mod:`terrasim_ros.delay_relay` (executable ``delay_relay``).
 """
+__all__ = ['CommandEvent', 'CommandHistory', 'Telemetry', 'Prediction', 'Predictor', 'PredictorConfig']
+
 from terrasim_ros.predictive.commands import CommandEvent, CommandHistory  # noqa: F401
 from terrasim_ros.predictive.telemetry import Telemetry  # noqa: F401
 from terrasim_ros.predictive.predictor import Prediction, Predictor, PredictorConfig  # noqa: F401

@@ -11,8 +11,6 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-import numpy as np
-
 from terrasim_ros.predictive.commands import TWIST, CommandEvent
 
 

@@ -29,9 +29,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from terrasim_ros.core.dynamics import forward_kinematics, state_at_rest
-from terrasim_ros.predictive.commands import CommandEvent, CommandHistory, Schedule, make_event
+from terrasim_ros.predictive.commands import CommandHistory, Schedule, make_event
 from terrasim_ros.predictive.ensemble import Members, RolloutRequest, SerialBackend
-from terrasim_ros.predictive.telemetry import Telemetry, TelemetryError, state_from_telemetry
+from terrasim_ros.predictive.telemetry import Telemetry, state_from_telemetry
 
 
 @dataclass(frozen=True)
