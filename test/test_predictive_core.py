@@ -283,10 +283,11 @@ def test_predictive_core_imports_no_ros():
 
 def test_demo_world_files_round_trip(tmp_path):
     """The files the demo hands to the nodes load back to the course's objects."""
-    from terrasim_ros.commands.demo_predictive import write_world
+    from terrasim_ros.commands.demo_predictive import COURSE_SECONDS, write_world
     from terrasim_ros.core.soil import load_soil
     from terrasim_ros.core.terrain import load_dem
     from terrasim_ros.predictive import course
+    assert COURSE_SECONDS == course.COURSE_SECONDS
     files = write_world(tmp_path)
     soil, ref = load_soil(str(files['operator_soil'])), course.operator_soil()
     for f in ('k_phi', 'k_c', 'n0', 'n1', 'cohesion', 'friction_angle', 'k', 'k_y', 'c_P1', 'c_M'):

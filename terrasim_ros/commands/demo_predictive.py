@@ -24,19 +24,22 @@ from pathlib import Path
 
 import numpy as np
 
-from terrasim_ros.predictive import course
+#: the course length of terrasim_ros.predictive.course.COURSE_SECONDS (kept here so that
+#: building the CLI parser imports no engine)
+COURSE_SECONDS = 40.0
 
 
 def add_arguments(p) -> None:
     p.add_argument('--rtt', type=float, default=2.56, help='round trip (s), default 2.56')
     p.add_argument('--ensemble', type=int, default=4, help='ensemble members (default 4)')
     p.add_argument('--horizon', type=float, default=5.0, help='prediction horizon (s), default 5')
-    p.add_argument('--seconds', type=float, default=course.COURSE_SECONDS, help='course length (s)')
+    p.add_argument('--seconds', type=float, default=COURSE_SECONDS, help='course length (s)')
     p.add_argument('--headless', action='store_true', help='no ROS: play the course in this process')
 
 
 def write_world(out: Path) -> dict:
     """The course's files for the nodes: true and operator DEMs (.npz), operator soil (.yaml)."""
+    from terrasim_ros.predictive import course
     from terrasim_ros.core.terrain import save_dem
     fine = course.true_dem()
     files = dict(true_dem=save_dem(fine, out / 'true_dem.npz'),
@@ -59,6 +62,7 @@ def figure(path: Path, *, true_xy, delayed_xy, snapshots, title: str) -> Path:
     """One figure: terrain contours, the true path, delayed telemetry, committed (dashed)
     and predicted (solid) paths of ``snapshots`` = [(committed (k, 2), path (k, 2),
     rings [(x, y, r)], effect (x, y, r))], their envelopes."""
+    from terrasim_ros.predictive import course
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -106,6 +110,7 @@ def _snapshot_of(pred, every: int = 1):
 
 
 def print_table(s: dict) -> None:
+    from terrasim_ros.predictive import course
     print(f"{'prediction at t_eff':34s} {'median error (m)':>16s}")
     print(f"{'(a) terramechanics predictor':34s} {s['err_model_m']:16.4f}")
     print(f"{'(b) kinematic dead reckoning':34s} {s['err_deadreckoning_m']:16.4f}")
@@ -116,6 +121,7 @@ def print_table(s: dict) -> None:
 
 
 def run_headless(args, out: Path) -> int:
+    from terrasim_ros.predictive import course
     truth, ticks, pred = course.run_headless(rtt=args.rtt, ensemble=args.ensemble, horizon=args.horizon,
                                              tick_every=4.0, t_end=args.seconds)
     true_xy = [np.asarray(s.base_position[:2]) for s in truth.snaps]
