@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ('rovers', 'wheel', 'run', 'experiment', 'plot', 'demo')
+COMMANDS = ('rovers', 'wheel', 'run', 'experiment', 'plot', 'demo', 'sweep')
 
 
 def build_parser() -> argparse.ArgumentParser:
