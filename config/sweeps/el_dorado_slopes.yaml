@@ -5,7 +5,7 @@
 name: el_dorado_slopes
 description: >-
   El-Dorado II on 0-25 degree slopes of three soils, uphill, downhill and
-  across, 8 rough seeds each; success = 1 m of progress in 40 s, not stuck.
+  across, 8 rough seeds each; success = 0.5 m of progress in 20 s, not stuck.
 rover: el_dorado_ii
 soil: [toyoura_slope, dry_sand_lll, hit_lss1]
 terrain:
@@ -17,8 +17,8 @@ terrain:
 command:
   speed: 0.05                 # m/s
   turn: 0.0                   # rad/s
-duration: 40.0                # s, time limit of a run
-goal_distance: 1.0            # m of progress along the initial heading
+duration: 20.0                # s, time limit of a run
+goal_distance: 0.5            # m of progress along the initial heading
 stop_at_goal: true
 sample_rate: 20               # Hz
-immobilised: {window: 5.0, fraction: 0.1}
+immobilised: {window: 4.0, fraction: 0.1}
