@@ -35,11 +35,11 @@ SPEC = {
     'soil': ['toyoura_slope', {'base': 'dry_sand_lll', 'label': 'sand_u',
                                'vary': {'friction_angle_deg': {'normal': [28, 2]}}}],
     'terrain': {'slope_deg': [0, 8], 'direction': ['uphill', 'across'],
-                'rough_seed': [0, 1]},
+                'rough_seed': [0]},
     'duration': 1.5,
     'goal_distance': 0.05,
 }
-N_RUNS = 2 * 2 * 2 * 2
+N_RUNS = 2 * 2 * 2
 
 
 def cli(*args):

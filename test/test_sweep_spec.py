@@ -79,6 +79,8 @@ def with_(**changes):
     ({'soil__0': 'no_such_soil'}, 'soil[0]', 'no soil named'),
     ({'rover': 'no_such_rover'}, 'rover', 'no rover named'),
     ({'duration': KeyError}, 'duration', 'required key is missing'),
+    ({'terrain__direction': ['uphill', 'uphill']}, 'terrain.direction', 'repeats a value'),
+    ({'terrain__slope_deg': [5, 5.0]}, 'terrain.slope_deg', 'repeats a value'),
     ({'repetitions': 0}, 'repetitions', 'must be >= 1'),
     ({'terrain__rough_seed': KeyError, 'terrain__rms_height': 0.02}, 'terrain.rms_height',
      'rough terrain only'),
@@ -208,3 +210,24 @@ def test_one_run_row(tmp_path):
     assert a['slip_mean'] == pytest.approx(np.mean([a[f'slip_mean_{w}'] for w in wheels]))
     assert 0.0 <= a['peak_tilt_deg'] < 5.0
     assert a['progress_speed_m_s'] == pytest.approx(a['progress_m'] / a['time_s'])
+
+
+def test_a_run_that_cannot_be_done_becomes_an_error_row(tmp_path):
+    """A soil file that disappears after the spec was checked: that run is tried twice,
+    then its row says why; the other run of the chunk is unaffected."""
+    from terrasim_ros.paths import resolve_named
+    from terrasim_ros.sweep.run import run_chunk
+    soil = tmp_path / 'my_soil.yaml'
+    soil.write_text(resolve_named('soils', 'toyoura_slope').read_text(), encoding='utf-8')
+    data = {'rover': 'el_dorado_ii', 'soil': ['toyoura_slope', {'base': str(soil), 'label': 'mine'}],
+            'terrain': {'slope_deg': 0}, 'duration': 0.2}
+    runs = S.expand(S.load_sweep(write(tmp_path, data)))
+    assert runs[1]['soil'] == str(soil.resolve())
+    soil.unlink()
+    good, bad = run_chunk(runs)
+    assert good['status'] in ('success', 'failed') and good['error'] == ''
+    assert good['time_s'] == pytest.approx(0.2)
+    assert bad['status'] == 'error' and not bad['success']
+    assert bad['error'].startswith('FileNotFoundError') and 'my_soil.yaml' in bad['error']
+    assert bad['exec_attempts'] == 2
+    assert bad['run_key'] == runs[1]['run_key']

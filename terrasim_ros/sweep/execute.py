@@ -218,7 +218,10 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None,
                 if fut.status == 'finished':
                     rows = [r for r in fut.result() if r['run_key'] not in written]
                 else:
-                    exc = fut.exception()
+                    try:
+                        exc = fut.exception()
+                    except Exception as lost:  # noqa: BLE001 - cancelled / lost future
+                        exc = lost
                     msg = f'{type(exc).__name__}: {exc}'
                     if len(chunk) > 1:
                         for p in chunk:

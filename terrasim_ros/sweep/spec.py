@@ -188,10 +188,12 @@ def parse_sweep(data, *, source: str = '<memory>', base_dir=None, default_name='
     for i, lab in enumerate(labels):
         if labels.index(lab) != i:
             raise ctx.error(soils[i].key, f'soil label {lab!r} appears twice (give a label)')
+    _unique(ctx, rovers, 'rover')
     ter = ctx.mapping(top['terrain'], 'terrain', _TERRAIN_KEYS, required=('slope_deg',))
     slopes = _numbers(ctx, ter['slope_deg'], 'terrain.slope_deg', minimum=0.0, below=60.0)
     directions = tuple(_direction(ctx, v, k) for v, k in
                        _items(ctx, ter.get('direction', 'uphill'), 'terrain.direction'))
+    _unique(ctx, [d for d, _ in directions], 'terrain.direction')
     seeds = _seeds(ctx, ter.get('rough_seed'), 'terrain.rough_seed')
     rough = any(s >= 0 for s in seeds)
     for k in ('rms_height', 'correlation_length'):
@@ -228,6 +230,11 @@ def parse_sweep(data, *, source: str = '<memory>', base_dir=None, default_name='
                      durations=durations, repetitions=reps, goal_distance=goal,
                      stop_at_goal=stop, dt=dt, sample_rate=rate, stall_window=window,
                      stall_fraction=fraction, source=source, text=text)
+
+
+def _unique(ctx, values, key):
+    if len(set(values)) != len(values):
+        raise ctx.error(key, f'repeats a value: {list(values)}')
 
 
 def _items(ctx, value, key):
