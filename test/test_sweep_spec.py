@@ -231,3 +231,23 @@ def test_a_run_that_cannot_be_done_becomes_an_error_row(tmp_path):
     assert bad['error'].startswith('FileNotFoundError') and 'my_soil.yaml' in bad['error']
     assert bad['exec_attempts'] == 2
     assert bad['run_key'] == runs[1]['run_key']
+
+
+def test_mobility_map_cells_pool_their_runs(tmp_path):
+    from terrasim_ros.sweep.figures import cell_stats, draw_figures
+    rows = []
+    for i, (slope, ok, slip) in enumerate([(0.0, True, 0.1), (0.0, True, 0.3),
+                                           (10.0, False, 0.9), (10.0, True, 0.5)]):
+        rows.append({'run_index': i, 'status': 'success' if ok else 'failed', 'success': ok,
+                     'slope_deg': slope, 'direction': 'uphill', 'soil_label': 'a',
+                     'rough_seed': i % 2, 'slip_mean': slip, 'soil_cohesion': 100.0 + i})
+    rows.append({'run_index': 4, 'status': 'error', 'success': False, 'slope_deg': 10.0,
+                 'direction': 'uphill', 'soil_label': 'a', 'rough_seed': 0,
+                 'slip_mean': None})
+    good = [r for r in rows if r['status'] != 'error']
+    assert cell_stats(good, 0.0, 'uphill', 'a') == (1.0, pytest.approx(0.2), 2)
+    assert cell_stats(good, 10.0, 'uphill', 'a') == (0.5, pytest.approx(0.7), 2)
+    assert cell_stats(good, 5.0, 'uphill', 'a')[2] == 0
+    paths = draw_figures(rows, tmp_path)
+    assert [p.name for p in paths] == ['mobility_map.png', 'distributions.png']
+    assert all(p.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for p in paths)
