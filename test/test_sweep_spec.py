@@ -251,3 +251,21 @@ def test_mobility_map_cells_pool_their_runs(tmp_path):
     paths = draw_figures(rows, tmp_path)
     assert [p.name for p in paths] == ['mobility_map.png', 'distributions.png']
     assert all(p.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for p in paths)
+
+
+@pytest.mark.slow
+def test_a_run_needs_no_ros(tmp_path):
+    """A worker runs rows without rclpy or any ROS message package."""
+    path = write(tmp_path, {'rover': 'el_dorado_ii', 'soil': 'toyoura_slope',
+                            'terrain': {'slope_deg': 3}, 'duration': 0.2})
+    code = ('import sys\n'
+            'from terrasim_ros.sweep.spec import load_sweep, expand\n'
+            'from terrasim_ros.sweep.run import run_chunk\n'
+            f'rows = run_chunk(expand(load_sweep({str(path)!r})))\n'
+            'assert rows[0]["status"] != "error", rows[0]["error"]\n'
+            'ros = sorted(m for m in sys.modules if m.startswith("rclpy") or '
+            'm.split(".")[0].endswith("_msgs"))\n'
+            'assert not ros, ros\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
