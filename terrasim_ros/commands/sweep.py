@@ -47,8 +47,10 @@ def main(args) -> int:
     if args.figures_dir:
         from terrasim_ros.sweep.figures import draw_figures
         from terrasim_ros.sweep.table import read_table
-        rows, _meta = read_table(args.figures_dir)
-        for path in draw_figures(rows, args.figures_dir):
+        from pathlib import Path
+        rows, meta = read_table(args.figures_dir)
+        title = Path(meta.get('spec_source', args.figures_dir)).stem
+        for path in draw_figures(rows, args.figures_dir, title=title):
             print(f'figure: {path}')
         return 0
     if not args.spec or not args.out:

@@ -267,7 +267,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None,
                          dashboard=dash)
     if figures:
         from terrasim_ros.sweep.figures import draw_figures
-        result.figures = draw_figures(result.rows, out)
+        result.figures = draw_figures(result.rows, out, title=spec.name)
     n_ok = sum(1 for r in rows if r['status'] == 'success')
     n_fail = sum(1 for r in rows if r['status'] == 'failed')
     n_err = sum(1 for r in rows if r['status'] == 'error')
