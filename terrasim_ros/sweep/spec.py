@@ -73,7 +73,8 @@ from terrasim_ros.core.scenario import ScenarioError, _Ctx, _join, _kind, _Stric
 from terrasim_ros.paths import resolve_named
 
 __all__ = ['SweepSpecError', 'SweepSpec', 'SoilFactor', 'load_sweep', 'parse_sweep',
-           'expand', 'run_key', 'DIRECTIONS', 'DISTRIBUTIONS']
+           'expand', 'run_key', 'draw', 'soil_sample', 'DIRECTIONS', 'DISTRIBUTIONS',
+           'FACTOR_COLUMNS']
 
 #: Named slope directions: azimuth (deg, CCW) of the uphill direction relative
 #: to the rover's heading.  ``across``: the slope rises to the rover's left.
