@@ -12,7 +12,7 @@ import re
 import sys
 
 COMMANDS = ('rovers', 'wheel', 'run', 'experiment', 'plot', 'demo', 'analyze', 'identify',
-            'replay')
+            'replay', 'sweep')
 
 
 def build_parser() -> argparse.ArgumentParser:
