@@ -38,6 +38,7 @@ Units: SI (m, s, rad, N, N m, kg); inertial frame = odom, z up; quaternions
 """
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -570,23 +571,40 @@ class Simulator:
         """Replace the terrain (``DEM`` or spec) and set the rover down at its current x, y, yaw.
 
         Takes effect at a step boundary; time, commands and energy carry on;
-        the soil under the wheels is fresh.
+        the soil under the wheels is fresh.  Transactional: the new terrain
+        and the set-down on it are checked (finite state, finite contact
+        forces) before they are adopted; on any exception the simulator is
+        left exactly as it was (terrain, state, soil memory, controllers,
+        time, steps, energy) and the exception is raised again.
         """
         dem = _resolve_terrain(terrain)
-        st = self._state
-        R = quat_to_matrix(st.base_quaternion)
-        yaw = math.atan2(R[1, 0], R[0, 0])
-        old = (self.terrain, self._state.copy(), self._soilc.z_max.copy(), self._soilc.f_max.copy(),
-               self._fn_prev.copy())
-        self.terrain = dem
-        self._soilc.reset()
+        # Everything mutable is deep-copied; the immutable descriptions are shared.
+        memo = {id(self): self}
+        for shared in (self.model, self.soil, self.terrain, dem, self._dynamics):
+            memo[id(shared)] = shared
+        saved = copy.deepcopy(self.__dict__, memo)
         try:
-            self._set_down(float(st.base_position[0]), float(st.base_position[1]), yaw)
-        except SimulationError:
-            self.terrain, self._state, self._soilc.z_max, self._soilc.f_max, self._fn_prev = old
-            self._w_bar = float(self._fn_prev.sum()) / self.nw
+            st = self._state
+            R = quat_to_matrix(st.base_quaternion)
+            yaw = math.atan2(R[1, 0], R[0, 0])
+            self.terrain = dem
+            self._soilc.reset()
+            with np.errstate(all='ignore'):     # overflow is caught below, not warned
+                self._set_down(float(st.base_position[0]), float(st.base_position[1]), yaw)
+                last = self._evaluate(self._state, update=False)[0]
+            st = self._state
+            for name, v in (('position', st.base_position), ('orientation', st.base_quaternion),
+                            ('joint positions', st.q), ('contact forces', last['wc']),
+                            ('normal forces', last['fn'])):
+                if not np.all(np.isfinite(v)):
+                    raise SimulationError(self._steps, self._time,
+                                          f'set_terrain: non-finite {name} after the set-down '
+                                          f'on {dem.source}')
+            self._last = last
+        except BaseException:
+            self.__dict__.clear()
+            self.__dict__.update(saved)
             raise
-        self._last = self._evaluate(self._state, update=False)[0]
 
     def _set_down(self, x: float, y: float, yaw: float) -> None:
         m = self.model

@@ -44,6 +44,11 @@ import numpy as np
 #: (25 million float64 cells = 200 MB).
 DEFAULT_MAX_CELLS = 25_000_000
 
+#: Largest magnitude (m) of a DEM height.  Planetary relief spans tens of km
+#: (Mars: about -8 km to +22 km); beyond this bound a height is bad data (a
+#: 1e308 cell would overflow every slope and contact computation).
+MAX_ABS_HEIGHT = 1.0e6
+
 #: Default generator grid: the paper's 5 m x 5 m rough-terrain run drives the
 #: rover from (0.5, 0.5) to (5, 5); the default map spans [-1, 7] x [-1, 7].
 DEFAULT_ORIGIN = (-1.0, -1.0)
@@ -85,7 +90,8 @@ class DEM:
     ----------
     heights : array (ny, nx)
         Heights (m) at the grid nodes; row 0 = lowest y (see module docstring).
-        Copied to a read-only float64 array; must be finite, at least 2 x 2.
+        Copied to a read-only float64 array; must be finite, within
+        +-:data:`MAX_ABS_HEIGHT` m, at least 2 x 2.
     origin : (x0, y0)
         Position (m) of sample ``heights[0, 0]`` (centre of cell (0, 0)).
     resolution : float
@@ -129,6 +135,13 @@ class DEM:
             raise DEMDataError(
                 f'{src}: {int(bad.sum())} non-finite height(s), first at row {j} (y index), column {i} '
                 f'(value {h[j, i]!r})')
+        with np.errstate(invalid='ignore'):
+            big = np.abs(h) > MAX_ABS_HEIGHT
+        if big.any():
+            j, i = np.argwhere(big)[0]
+            raise DEMDataError(
+                f'{src}: {int(big.sum())} height(s) beyond +-{MAX_ABS_HEIGHT:g} m, first at row {j} '
+                f'(y index), column {i} (value {float(h[j, i])!r})')
         object.__setattr__(self, 'heights', _readonly(h))
         object.__setattr__(self, 'origin', origin)
         object.__setattr__(self, 'resolution', res)
