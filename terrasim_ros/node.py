@@ -22,7 +22,6 @@ import math
 import sys
 import threading
 import time
-from datetime import datetime
 from pathlib import Path
 from typing import Optional
 
@@ -43,6 +42,9 @@ from std_srvs.srv import SetBool, Trigger
 
 from terrasim_ros.node_commands import (STEERING, TWIST, WHEELS, Command, CommandError,
                                         CommandMux, check_array_command, check_twist)
+from terrasim_ros.node_faults import (INJECT_SERVICE, INJECTED_CAUSE, ErrorState, guarded,
+                                      test_hooks_enabled)
+from terrasim_ros.node_recorder import Recorder, RecordingError
 
 NODE_NAME = 'terrasim'
 
@@ -126,6 +128,10 @@ PARAMETERS = (
                     'received (same as ~/set_recording)')),
     ('record_dir', 'bags', dict(
         description='Directory in which new bags are created (one subdirectory per bag)')),
+    ('auto_reset', False, dict(
+        description='After a simulation error, reset to initial_pose and go on by itself '
+                    '(counted in diagnostics as auto_resets); false = stay in the error state '
+                    'until ~/reset')),
 )
 
 
@@ -204,14 +210,15 @@ class SimulatorNode(Node):
         self._paused = False
         self._step_periods = 0
         self._step_events = []       # one Event per ~/step call, set when its period is done
-        self._error = ''
+        self._fault = ErrorState()   # set by a failed step; cleared by ~/reset
         self._stop = threading.Event()
 
-        # Recording.
-        self._bag_lock = threading.Lock()
-        self._bag = None
-        self._bag_path: Optional[Path] = None
-        self._latched = {}           # topic -> last latched message (written at bag start)
+        # Recording (faults are contained in the recorder: node_recorder.py).
+        self._recorder = Recorder(
+            add_topics=lambda bag: self._rm.add_topics(bag, self._table),
+            namespace=self.get_namespace(), log=self._log, custom_data={
+                'recorded_by': 'terrasim_ros simulator node', 'rover': self._model.name,
+                'terrain': str(p('terrain')), 'soil': str(p('soil'))})
 
         self._create_publishers()
         self._create_subscriptions(bool(p('cmd_vel_stamped')))
@@ -222,7 +229,7 @@ class SimulatorNode(Node):
         self._publish_latched_description()
         self._publish_terrain(self._dem)
         if p('record'):
-            self._start_recording()
+            self._start_recording()       # RecordingError (ValueError): cannot start
 
         self._stats = _LoopStats(time.monotonic(), self._sim_time)
         self._thread = threading.Thread(target=self._run, name='terrasim-physics', daemon=True)
@@ -270,6 +277,14 @@ class SimulatorNode(Node):
                 return SetParametersResult(
                     successful=False,
                     reason=f'publish_rate {prm.value} Hz exceeds physics_rate {physics_rate} Hz')
+        for prm in params:      # record:=true starts the bag here, so a failure is the result
+            if prm.name == 'record' and prm.value and not self._recorder.active:
+                root = next((q.value for q in params if q.name == 'record_dir'),
+                            self._param('record_dir'))
+                try:
+                    self._start_recording(root)
+                except RecordingError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, params):
@@ -284,11 +299,8 @@ class SimulatorNode(Node):
                 self._wake.set()
             elif prm.name == 'cmd_timeout':
                 self._mux.timeout = float(prm.value)
-            elif prm.name == 'record':
-                if prm.value:
-                    self._start_recording()
-                else:
-                    self._stop_recording()
+            elif prm.name == 'record' and not prm.value:
+                self._stop_recording()
 
     # ------------------------------------------------------------------ ROS interfaces
     def _create_publishers(self):
@@ -315,31 +327,38 @@ class SimulatorNode(Node):
     def _create_subscriptions(self, stamped: bool):
         group = MutuallyExclusiveCallbackGroup()
         qos = self._in_qos
+        log = self._log
         if stamped:
-            self.create_subscription(TwistStamped, CMD_VEL, self._on_twist_stamped,
+            self.create_subscription(TwistStamped, CMD_VEL,
+                                     guarded(self._on_twist_stamped, log, CMD_VEL),
                                      qos[CMD_VEL], callback_group=group)
         else:
-            self.create_subscription(Twist, CMD_VEL, self._on_twist, qos[CMD_VEL],
-                                     callback_group=group)
-        self.create_subscription(Float64MultiArray, WHEEL_COMMANDS, self._on_wheels,
+            self.create_subscription(Twist, CMD_VEL, guarded(self._on_twist, log, CMD_VEL),
+                                     qos[CMD_VEL], callback_group=group)
+        self.create_subscription(Float64MultiArray, WHEEL_COMMANDS,
+                                 guarded(self._on_wheels, log, WHEEL_COMMANDS),
                                  qos[WHEEL_COMMANDS], callback_group=group)
-        self.create_subscription(Float64MultiArray, STEERING_COMMANDS, self._on_steering,
+        self.create_subscription(Float64MultiArray, STEERING_COMMANDS,
+                                 guarded(self._on_steering, log, STEERING_COMMANDS),
                                  qos[STEERING_COMMANDS], callback_group=group)
 
     def _create_services(self):
         group = ReentrantCallbackGroup()
         self._dem_lock = threading.Lock()
-        self.create_service(LoadMap, '~/load_dem', self._srv_load_dem, callback_group=group)
-        self.create_service(Trigger, '~/reset', self._srv_reset, callback_group=group)
-        self.create_service(SetBool, '~/set_paused', self._srv_set_paused, callback_group=group)
-        self.create_service(Trigger, '~/step', self._srv_step, callback_group=group)
-        self.create_service(SetBool, '~/set_recording', self._srv_set_recording,
-                            callback_group=group)
+        services = [(LoadMap, '~/load_dem', self._srv_load_dem),
+                    (Trigger, '~/reset', self._srv_reset),
+                    (SetBool, '~/set_paused', self._srv_set_paused),
+                    (Trigger, '~/step', self._srv_step),
+                    (SetBool, '~/set_recording', self._srv_set_recording)]
+        if test_hooks_enabled():
+            services.append((Trigger, INJECT_SERVICE, self._srv_inject_error))
+        for srv_type, name, handler in services:
+            self.create_service(srv_type, name, guarded(handler, self._log, name),
+                                callback_group=group)
 
     # ------------------------------------------------------------------ commands
     def _record_command(self, topic, msg):
-        if self._bag is not None:
-            self._bag_write(topic, msg, self._sim_time)
+        self._recorder.write(topic, msg, self._sim_time)
 
     def _on_twist(self, msg: Twist):
         self._record_command(CMD_VEL, msg)
@@ -407,15 +426,27 @@ class SimulatorNode(Node):
             sim.reset(x, y, yaw)
             self._time_offset = offset
             self._mux.clear()
-            self._error = ''
+            return self._fault.clear()
         try:
-            self._call_in_loop(do_reset)
+            cleared = self._call_in_loop(do_reset)
         except Exception as exc:  # noqa: BLE001 - reported to the caller
             response.success = False
             response.message = f'reset failed: {exc}'
             return response
+        self._wake.set()
         response.success = True
         response.message = f'reset to x={x:g} m, y={y:g} m, yaw={yaw:g} rad at t={self._sim_time:.3f} s'
+        if cleared:
+            response.message += ('; error cleared, ' +
+                                 ('still paused' if self._paused else 'running'))
+        return response
+
+    def _srv_inject_error(self, request, response):
+        """Test hook (TERRASIM_TEST_HOOKS=1): the next physics step raises a SimulationError."""
+        self._fault.inject = True
+        self._wake.set()
+        response.success = True
+        response.message = f'the next step fails: {INJECTED_CAUSE}'
         return response
 
     def _srv_set_paused(self, request, response):
@@ -426,6 +457,11 @@ class SimulatorNode(Node):
         return response
 
     def _srv_step(self, request, response):
+        if self._fault.active:
+            response.success = False
+            response.message = (f'simulation stopped by an error {self._fault.message}; '
+                                f'call ~/reset first')
+            return response
         if not self._paused:
             response.success = False
             response.message = 'not paused: call ~/set_paused true first'
@@ -439,6 +475,10 @@ class SimulatorNode(Node):
             response.success = False
             response.message = 'the step did not complete within 10 s'
             return response
+        if self._fault.active:
+            response.success = False
+            response.message = f'the step failed {self._fault.message}; call ~/reset'
+            return response
         response.success = True
         response.message = f'stepped to t={self._sim_time:.6f} s'
         return response
@@ -446,7 +486,7 @@ class SimulatorNode(Node):
     def _srv_set_recording(self, request, response):
         try:
             path = self._start_recording() if request.data else self._stop_recording()
-        except (OSError, ValueError) as exc:
+        except RecordingError as exc:
             response.success = False
             response.message = f'recording failed: {exc}'
             return response
@@ -506,6 +546,7 @@ class SimulatorNode(Node):
             self._publish_latched(self._rm.TERRAIN, marker)
             response.map = grid
             response.result = LoadMap.Response.RESULT_SUCCESS
+            self._recorder.custom_data_update(terrain=str(path))
             log.info(f'load_dem: terrain is now {path} at t={self._sim_time:.3f} s')
             return response
 
@@ -519,9 +560,7 @@ class SimulatorNode(Node):
 
     def _publish_latched(self, topic, msg):
         self._pubs[topic].publish(msg)
-        self._latched[topic] = msg
-        if self._bag is not None:
-            self._bag_write(topic, msg, self._sim_time)
+        self._recorder.latch(topic, msg, self._sim_time)
 
     def _publish_state(self):
         snap = self._sim.snapshot()
@@ -533,58 +572,27 @@ class SimulatorNode(Node):
         pubs = self._pubs
         for topic, msg in out:
             pubs[topic].publish(msg)
-        if self._bag is not None:
+        rec = self._recorder
+        if rec.active:
             for topic, msg in out:
-                self._bag_write(topic, msg, t)
+                rec.write(topic, msg, t)
         return snap
 
     # ------------------------------------------------------------------ recording
-    def _start_recording(self) -> Path:
-        from terrasim_ros.rosbag import BagWriter
-        with self._bag_lock:
-            if self._bag is not None:
-                return self._bag_path
-            root = Path(str(self._param('record_dir'))).expanduser()
-            root.mkdir(parents=True, exist_ok=True)
-            stem = 'terrasim_' + datetime.now().strftime('%Y%m%d_%H%M%S')
-            path = root / stem
-            k = 1
-            while path.exists():
-                path = root / f'{stem}_{k}'
-                k += 1
-            bag = BagWriter(path, namespace=self.get_namespace(), custom_data={
-                'recorded_by': 'terrasim_ros simulator node', 'rover': self._model.name,
-                'terrain': str(self._param('terrain')), 'soil': str(self._param('soil'))})
-            self._rm.add_topics(bag, self._table)
-            self._bag = bag
-            self._bag_path = bag.directory
-            path = bag.directory
-        for topic, msg in list(self._latched.items()):
-            self._bag_write(topic, msg, self._sim_time)
-        self.get_logger().info(f'recording to {path}')
-        return path
+    def _start_recording(self, root=None) -> Path:
+        """Start a bag under ``root`` (default: record_dir); RecordingError when it cannot."""
+        root = self._param('record_dir') if root is None else root
+        return self._recorder.start(root, self._sim_time)
 
     def _stop_recording(self) -> Optional[Path]:
-        with self._bag_lock:
-            bag, self._bag = self._bag, None
-            path = self._bag_path
-            if bag is None:
-                return path
-            bag.close()
-        self._log().info(f'bag complete: {path}')
-        return path
+        """Close the bag (never raises: a failing close is reported in diagnostics)."""
+        return self._recorder.stop()
 
     def _log(self):
         """The node's logger, or after shutdown (no rosout any more) a stderr printer."""
         if self.context.ok():
             return self.get_logger()
         return _StderrLog(self.get_name())
-
-    def _bag_write(self, topic, msg, t):
-        with self._bag_lock:
-            if self._bag is None:
-                return
-            self._bag.write_message(topic, msg, int(round(t * 1e9)))
 
     # ------------------------------------------------------------------ physics thread
     def _handle_requests(self):
@@ -622,11 +630,14 @@ class SimulatorNode(Node):
             try:
                 self._handle_requests()
                 stepping = self._step_periods > 0
-                if self._paused and not stepping:
+                halted = self._fault.active
+                if (self._paused and not stepping) or halted:
+                    if halted and stepping:
+                        self._finish_step()      # ~/step answers with the error
                     self._wake.wait(0.1)
                     self._wake.clear()
                     anchor_wall, anchor_sim = time.monotonic(), self._sim_time
-                    self._stats.paused = True
+                    self._stats.paused = self._paused
                     self._maybe_diagnostics(snap)
                     continue
                 self._stats.paused = self._paused
@@ -635,14 +646,15 @@ class SimulatorNode(Node):
                 try:
                     for _ in range(n):
                         self._apply_commands()
+                        if self._fault.inject:       # test hook (node_faults.py)
+                            self._fault.inject = False
+                            raise SimulationError(self._sim.steps + 1, self._sim.time,
+                                                  INJECTED_CAUSE)
                         self._sim.step(1)
                     self._sim_time = self._time_offset + float(self._sim.time)
-                except SimulationError as exc:
+                except Exception as exc:  # noqa: BLE001 - SimulationError or a bad step
                     self._sim_time = self._time_offset + float(self._sim.time)
-                    self._error = str(exc)
-                    self._paused = True
-                    log.error(f'simulation stopped: {exc}; call ~/reset to continue')
-                    self._finish_step()
+                    self._step_failed(exc)
                     continue
                 self._stats.step_seconds += time.perf_counter() - t0
                 self._stats.steps += n
@@ -670,9 +682,32 @@ class SimulatorNode(Node):
                 if self._stop.is_set() or not self.context.ok():
                     break
                 log.error(f'physics thread: {type(exc).__name__}: {exc}')
-                self._error = f'{type(exc).__name__}: {exc}'
-                self._paused = True
+                self._step_failed(exc)
         self._fail_pending()
+
+    def _step_failed(self, exc):
+        """Enter the error state after ``exc``; with auto_reset, reset and go on (physics thread)."""
+        message = self._fault.enter(exc, clock_time=self._sim_time, paused=self._paused)
+        self._finish_step()
+        if not self._param('auto_reset'):
+            self.get_logger().error(f'simulation stopped {message}; call ~/reset to continue')
+            return
+        try:
+            offset = self._time_offset + float(self._sim.time)
+            self._sim.reset(*self._initial_pose)
+            self._time_offset = offset
+            self._sim_time = offset
+            self._mux.clear()
+        except Exception as reset_exc:  # noqa: BLE001 - stays in the error state
+            self.get_logger().error(f'simulation stopped {message}; auto_reset failed: '
+                                    f'{reset_exc}; call ~/reset')
+            return
+        self._fault.clear()
+        self._fault.auto_resets += 1
+        self._fault.last_auto_reset = message
+        self.get_logger().warning(f'simulation error {message}; auto_reset #'
+                                  f'{self._fault.auto_resets} to initial_pose, going on',
+                                  throttle_duration_sec=1.0)
 
     def _finish_step(self):
         with self._lock:
@@ -706,9 +741,13 @@ class SimulatorNode(Node):
         target = self._rtf
         status = DiagnosticStatus(name=f'{self.get_name()}: simulator',
                                   hardware_id=self._model.name)
-        if self._error:
+        fault, rec = self._fault, self._recorder
+        if fault.active:
             status.level = DiagnosticStatus.ERROR
-            status.message = f'simulation stopped: {self._error}'
+            status.message = f'simulation stopped {fault.message}; call ~/reset'
+        elif rec.error:
+            status.level = DiagnosticStatus.ERROR
+            status.message = rec.error
         elif stats.paused:
             status.level = DiagnosticStatus.OK
             status.message = 'paused'
@@ -735,8 +774,12 @@ class SimulatorNode(Node):
             'commands_clamped': str(mux.clamped),
             'last_rejection': mux.last_error,
             'paused': str(bool(stats.paused)).lower(),
-            'recording': str(self._bag_path) if self._bag is not None else '',
-            'error': self._error,
+            'recording': str(rec.path) if rec.active else '',
+            'recording_error': rec.error,
+            'error': fault.message,
+            'error_clock_time': '' if fault.clock_time is None else f'{fault.clock_time:.6f}',
+            'auto_resets': str(fault.auto_resets),
+            'last_auto_reset_error': fault.last_auto_reset,
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         arr = DiagnosticArray(status=[status])
@@ -754,8 +797,7 @@ class SimulatorNode(Node):
                 arr.status.append(w)
         arr.header.stamp = self._rm.stamp(self._sim_time)
         self._diag_pub.publish(arr)
-        if self._bag is not None:
-            self._bag_write(self._rm.DIAGNOSTICS, arr, self._sim_time)
+        rec.write(self._rm.DIAGNOSTICS, arr, self._sim_time)
         self._stats = _LoopStats(now, self._sim_time)
         self._stats.paused = stats.paused
         self._stats.achieved = (rtf, physics_rate, step_ms)
@@ -768,7 +810,7 @@ class SimulatorNode(Node):
         thread = getattr(self, '_thread', None)
         if thread is not None and thread.is_alive() and thread is not threading.current_thread():
             thread.join(timeout=5.0)
-        if getattr(self, '_bag', None) is not None:
+        if getattr(self, '_recorder', None) is not None:
             self._stop_recording()
         return super().destroy_node()
 
