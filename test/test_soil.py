@@ -234,8 +234,16 @@ def test_c_m_out_of_range(tmp_path):
     expect_error(tmp_path, {**VALID, 'c_M': -1.5}, 'c_M')
 
 
-def test_yaml_exponent_without_sign_is_rejected_not_misread(tmp_path):
-    # YAML 1.1 (PyYAML) reads 1796.0e3 as a string: it must be an error, not a silent default
-    path = write(tmp_path, yaml.safe_dump({**VALID, 'K_s': 1.0}).replace('K_s: 1.0', 'K_s: 1796.0e3'))
-    with pytest.raises(SoilFileError, match='K_s'):
-        load_soil(path)
+def test_yaml_exponent_without_sign_is_a_float(tmp_path):
+    # PyYAML's YAML 1.1 resolver reads 1796.0e3 as a string; the shared loader
+    # (core/yamlio.py) reads it as YAML 1.2 and ROS parameter files do
+    base = yaml.safe_dump({**VALID, 'K_s': 1.0})
+    a = load_soil(write(tmp_path, base.replace('K_s: 1.0', 'K_s: 1796.0e3'), 'a.yaml'))
+    b = load_soil(write(tmp_path, base.replace('K_s: 1.0', 'K_s: 1796000.0'), 'b.yaml'))
+    assert a == dataclasses.replace(b, source=a.source, name=a.name)
+
+
+def test_duplicate_key_is_rejected_naming_both_lines(tmp_path):
+    text = yaml.safe_dump(VALID) + 'K_s: 2.0\n'
+    with pytest.raises(SoilFileError, match=r"duplicate key 'K_s' on line \d+ \(first on line \d+\)"):
+        load_soil(write(tmp_path, text))

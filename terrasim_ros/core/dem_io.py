@@ -65,8 +65,11 @@ cells; :class:`DEMMetadataError` bad header or sidecar field, resolution
 """
 from __future__ import annotations
 
+import contextvars
 import math
 import os
+import struct
+import zlib
 import re
 import tempfile
 import zipfile
@@ -88,11 +91,27 @@ def _check_max_cells(max_cells):
         raise ValueError(f'max_cells must be an integer >= 4, got {max_cells!r}')
 
 
+#: Default memory budget (bytes) of loading one DEM, checked from the header
+#: before any data is decoded, alongside ``max_cells``.
+DEFAULT_MAX_BYTES = 1 << 30
+#: Estimated peak bytes per cell of loading a DEM and using it in the node:
+#: the float64 heights, their conversion temporary and the DEM's copy (24),
+#: plus the decoded samples (up to 8) and the int8 OccupancyGrid preview (1).
+BYTES_PER_CELL = 33
+_max_bytes = contextvars.ContextVar('terrasim_dem_max_bytes', default=DEFAULT_MAX_BYTES)
+
+
 def _check_cells(path, ny, nx, max_cells):
     if ny < 2 or nx < 2:
         raise DEMDataError(f'{path}: a DEM needs at least 2 x 2 cells, got {ny} rows x {nx} columns')
     if ny * nx > max_cells:
         raise DEMDataError(f'{path}: {ny} x {nx} = {ny * nx} cells exceeds the limit max_cells={max_cells}')
+    budget = _max_bytes.get()
+    need = ny * nx * BYTES_PER_CELL
+    if need > budget:
+        raise DEMDataError(f'{path}: {ny} x {nx} cells need about {need} bytes to load '
+                           f'({BYTES_PER_CELL} B/cell, {need / 2**20:.1f} MiB), over the memory '
+                           f'budget max_bytes={budget}')
 
 
 def _number(path, field, value, *, positive=False):
@@ -156,16 +175,30 @@ def _make(path, heights, origin, resolution):
 
 # ---------------------------------------------------------------- public
 def load_dem(path, *, max_cells: int = DEFAULT_MAX_CELLS, resolution=None, origin=None,
-             fill_nodata=None) -> DEM:
+             fill_nodata=None, max_bytes: int = DEFAULT_MAX_BYTES) -> DEM:
     """Load a DEM from ``path`` (format by suffix; see the module docstring).
 
     ``max_cells`` caps ny * nx (checked from the header before the data is
     read).  ``resolution`` (m) and ``origin`` (m, sample (0, 0)) are used for
     a bare ``.npy`` (instead of a sidecar).  ``fill_nodata`` is the NODATA
     policy (None = error, ``'nearest'``, or a height in m); it overrides a
-    sidecar's ``fill_nodata``.
+    sidecar's ``fill_nodata``.  ``max_bytes`` is the memory budget (bytes,
+    estimated as :data:`BYTES_PER_CELL` per cell), also checked before
+    decoding.  A decoded image must hold as many samples as its header says.
     """
     _check_max_cells(max_cells)
+    if isinstance(max_bytes, bool) or not isinstance(max_bytes, (int, np.integer)) \
+            or max_bytes < 4 * BYTES_PER_CELL:
+        raise ValueError(f'max_bytes must be an integer >= {4 * BYTES_PER_CELL}, got {max_bytes!r}')
+    token = _max_bytes.set(int(max_bytes))
+    try:
+        return _load_dem(path, max_cells=max_cells, resolution=resolution, origin=origin,
+                         fill_nodata=fill_nodata)
+    finally:
+        _max_bytes.reset(token)
+
+
+def _load_dem(path, *, max_cells, resolution, origin, fill_nodata) -> DEM:
     if isinstance(path, str) and path.startswith('file://'):
         path = path[len('file://'):]
     path = _existing_file(path)
@@ -408,11 +441,12 @@ def _sidecar_of(path):
 
 def _load_yaml(path, *, max_cells, fill_nodata, expect_image=None):
     import yaml
+    from terrasim_ros.core.yamlio import load_yaml, one_line
     try:
         with open(path, 'r', encoding='utf-8') as fh:
-            meta = yaml.safe_load(fh)
+            meta = load_yaml(fh)
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise DEMMetadataError(f'{path}: invalid YAML ({exc})') from None
+        raise DEMMetadataError(f'{path}: invalid YAML ({one_line(exc)})') from None
     if not isinstance(meta, dict):
         raise DEMMetadataError(f'{path}: a DEM sidecar must be a YAML mapping, got {type(meta).__name__}')
     unknown = sorted(str(k) for k in meta if k not in _SIDECAR_KEYS)
@@ -496,6 +530,7 @@ def _read_png(path, max_cells):
                 maxval = 65535
             else:
                 raise DEMDataError(f'{path}: heightmap must be 8- or 16-bit greyscale, got image mode {mode!r}')
+            _check_png_data(path, im)
             arr = np.asarray(im)
     except DEMDataError:
         raise
@@ -508,6 +543,75 @@ def _read_png(path, max_cells):
     if mode == 'I' and (arr.min() < 0 or arr.max() > 65535):
         raise DEMDataError(f'{path}: 32-bit integer image values outside 0..65535')
     return arr, maxval
+
+
+_ADAM7 = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4), (1, 0, 2, 2),
+          (0, 1, 1, 2))
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+
+
+def _png_expected_bytes(w, h, depth, color, interlace):
+    bits = depth * _PNG_CHANNELS.get(color, 1)
+    passes = _ADAM7 if interlace else ((0, 0, 1, 1),)
+    total = 0
+    for x0, y0, dx, dy in passes:
+        pw = (w - x0 + dx - 1) // dx if w > x0 else 0
+        ph = (h - y0 + dy - 1) // dy if h > y0 else 0
+        if pw and ph:
+            total += ph * (1 + (pw * bits + 7) // 8)
+    return total
+
+
+def _check_png_data(path, im):
+    """The PNG's zlib stream must inflate to exactly what its header declares.
+
+    Pillow fills the rows a short (but valid) stream lacks with zeros; this
+    streams the IDAT chunks through zlib, holding at most 64 KiB at a time.
+    """
+    if getattr(im, 'format', None) != 'PNG':
+        return
+    with open(path, 'rb') as fh:
+        if fh.read(8) != b'\x89PNG\r\n\x1a\n':
+            raise DEMDataError(f'{path}: not a PNG file')
+        expected = None
+        inflate = zlib.decompressobj()
+        got = 0
+        while True:
+            head = fh.read(8)
+            if len(head) < 8:
+                break
+            length, kind = struct.unpack('>I4s', head)
+            if kind == b'IHDR':
+                w, h, depth, color, _, _, interlace = struct.unpack('>IIBBBBB', fh.read(13))
+                expected = _png_expected_bytes(w, h, depth, color, interlace)
+                fh.seek(length - 13 + 4, os.SEEK_CUR)
+                continue
+            if kind == b'IDAT':
+                left = length
+                while left > 0:
+                    block = fh.read(min(left, 1 << 16))
+                    if not block:
+                        break
+                    left -= len(block)
+                    data = inflate.decompress(block, 1 << 16)
+                    while True:
+                        got += len(data)
+                        if expected is not None and got > expected:
+                            raise DEMDataError(f'{path}: image data is longer than its header '
+                                               f'declares ({im.size[1]} rows x {im.size[0]} columns)')
+                        if not inflate.unconsumed_tail:
+                            break
+                        data = inflate.decompress(inflate.unconsumed_tail, 1 << 16)
+                fh.seek(4, os.SEEK_CUR)
+                continue
+            if kind == b'IEND':
+                break
+            fh.seek(length + 4, os.SEEK_CUR)
+    if expected is not None and got != expected:
+        rows = got / max(1.0, expected / max(1, im.size[1]))
+        raise DEMDataError(f'{path}: truncated image: its data holds {got} of the {expected} bytes '
+                           f'(about {rows:.0f} of {im.size[1]} rows) that its header '
+                           f'({im.size[1]} rows x {im.size[0]} columns) declares')
 
 
 def _read_pgm(path, max_cells):

@@ -37,6 +37,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from terrasim_ros.core.yamlio import load_yaml, one_line
+
 from terrasim_ros.paths import resolve_named
 
 __all__ = [
@@ -541,9 +543,9 @@ def load_rover(name_or_path) -> RoverModel:
     """
     source = resolve_named('rovers', name_or_path)
     try:
-        doc = yaml.safe_load(source.read_text())
+        doc = load_yaml(source.read_text())
     except yaml.YAMLError as exc:
-        raise RoverFileError(source, 'yaml', f'not valid YAML: {exc}') from None
+        raise RoverFileError(source, 'yaml', f'not valid YAML: {one_line(exc)}') from None
     if not isinstance(doc, dict):
         raise RoverFileError(source, 'yaml', 'the top level must be a mapping')
     _check_keys(source, doc, _TOP_KEYS, 'yaml')

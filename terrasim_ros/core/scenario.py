@@ -19,7 +19,8 @@ File format (every key; units SI unless the key says ``_deg``)::
       x: 0.0                      # m
       y: 0.0                      # m
       yaw: 0.0                    # rad  (or yaw_deg: degrees; not both)
-    duration: 8.0                 # required, s, > 0
+    duration: 8.0                 # required, s, > 0, <= max_duration
+    max_duration: 86400.0         # optional, s, guard on duration; default one day
     dt: 0.005                     # optional, s, (0, 0.05]; default: the engine's DEFAULT_DT
     publish_rate: 50.0            # optional, Hz, bag recording rate; default 50
     inputs:                       # required: exactly one of schedule / driver
@@ -63,6 +64,8 @@ from typing import Any, Mapping
 
 import numpy as np
 import yaml
+
+from terrasim_ros.core.yamlio import load_yaml, one_line
 
 from terrasim_ros.paths import resolve_named
 
@@ -274,25 +277,6 @@ def yaw_of_quaternion(q) -> float:
 
 # ----------------------------------------------------------------------------- parsing
 
-class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate mapping keys."""
-
-
-def _construct_mapping(loader, node, deep=False):
-    seen = {}
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
-            mark = key_node.start_mark
-            raise yaml.constructor.ConstructorError(
-                None, None, f'duplicate key {key!r} (line {mark.line + 1})', mark)
-        seen[key] = True
-    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
-
-
-_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
-
-
 class _Ctx:
     """Parsing context: the file and the base directory for relative paths."""
 
@@ -377,7 +361,11 @@ def _join(prefix: str, key: str) -> str:
 
 
 _TOP_KEYS = ('name', 'description', 'rover', 'soil', 'terrain', 'initial_pose',
-             'duration', 'dt', 'publish_rate', 'inputs', 'experiment')
+             'duration', 'max_duration', 'dt', 'publish_rate', 'inputs', 'experiment')
+
+#: Default guard on ``duration`` (s of simulated time): one simulated day.
+#: A scenario may raise it with its own ``max_duration`` key.
+DEFAULT_MAX_DURATION = 86400.0
 _SEGMENT_KEYS = ('duration', 'body_twist', 'wheel_speeds', 'steering', 'external_force')
 _DRIVER_KEYS = ('goal', 'speed', 'tolerance', 'heading_gain', 'max_turn_rate',
                 'stop_at_goal', 'external_force')
@@ -399,9 +387,9 @@ def load_scenario(path) -> Scenario:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(file), '', f'cannot read: {exc}') from None
     try:
-        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
-        raise ScenarioError(str(file), '', f'invalid YAML: {exc}') from None
+        raise ScenarioError(str(file), '', f'invalid YAML: {one_line(exc)}') from None
     return parse_scenario(data, source=str(file), base_dir=Path(file).parent,
                           default_name=Path(file).stem)
 
@@ -423,6 +411,11 @@ def parse_scenario(data, *, source: str = '<memory>', base_dir=None,
     terrain = _parse_terrain(ctx, top['terrain'])
     pose = _parse_pose(ctx, top.get('initial_pose', {}))
     duration = ctx.number(top['duration'], 'duration', positive=True)
+    max_duration = ctx.number(top.get('max_duration', DEFAULT_MAX_DURATION), 'max_duration',
+                              positive=True)
+    if duration > max_duration:
+        raise ctx.error('duration', f'{duration:g} s exceeds max_duration = {max_duration:g} s '
+                        f'(set max_duration in the scenario to run longer)')
     dt = None
     if 'dt' in top and top['dt'] is not None:
         dt = ctx.number(top['dt'], 'dt', positive=True, maximum=0.05)
@@ -458,6 +451,14 @@ def _parse_terrain(ctx: _Ctx, value) -> str:
         if head == 'slope' and abs(float(text.split(':')[1])) >= 60.0:
             raise ctx.error('terrain', f'slope angle must be within (-60, 60) deg, got {text!r}')
         return text
+    if text.startswith('package://'):      # resolved as the node and terrain_from_spec do
+        try:
+            path = terrain_mod._resolve_terrain_path(text)
+        except terrain_mod.DEMError as exc:
+            raise ctx.error('terrain', str(exc)) from None
+        if not path.is_file():
+            raise ctx.error('terrain', f'DEM file not found: {text!r} ({path})')
+        return str(path)
     bare = text[len('file://'):] if text.startswith('file://') else text
     path = Path(bare).expanduser()
     if not path.is_absolute() and (ctx.base_dir / path).is_file():

@@ -45,6 +45,8 @@ from pathlib import Path
 
 import yaml
 
+from terrasim_ros.core.yamlio import load_yaml, one_line
+
 from terrasim_ros.paths import resolve_named
 
 __all__ = ['Soil', 'SoilFileError', 'load_soil', 'soil_from_mapping']
@@ -123,9 +125,9 @@ def load_soil(name_or_path) -> Soil:
     except (OSError, UnicodeDecodeError) as exc:
         raise SoilFileError(f'soil file {path}: cannot read: {exc}') from exc
     try:
-        data = yaml.safe_load(text)
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
-        raise SoilFileError(f'soil file {path}: invalid YAML: {exc}') from exc
+        raise SoilFileError(f'soil file {path}: invalid YAML: {one_line(exc)}') from None
     return soil_from_mapping(data, source=path)
 
 
