@@ -41,7 +41,8 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from terrasim_ros.node_commands import (STEERING, TWIST, WHEELS, Command, CommandError,
-                                        CommandMux, check_array_command, check_twist)
+                                        CommandMux, check_array_command, check_twist,
+                                        clamp_twist, twist_limits)
 from terrasim_ros.node_faults import (INJECT_SERVICE, INJECTED_CAUSE, ErrorState, guarded,
                                       test_hooks_enabled)
 from terrasim_ros.node_recorder import Recorder, RecordingError
@@ -105,7 +106,8 @@ PARAMETERS = (
         additional='3 finite numbers', type_=ParameterType.PARAMETER_DOUBLE_ARRAY)),
     ('physics_rate', None, dict(
         description='Physics steps per simulated second (Hz); the engine time step is '
-                    '1/physics_rate', read_only=True, float_range=(10.0, 10000.0))),
+                    '1/physics_rate (stable: 50-10000 Hz, dt 1e-4 to 0.02 s)', read_only=True,
+        float_range=(50.0, 10000.0))),
     ('publish_rate', 50.0, dict(
         description='Publications per simulated second (Hz); rounded so that a whole number '
                     'of physics steps lies between publications',
@@ -192,6 +194,8 @@ class SimulatorNode(Node):
         lo = np.array([s.lower for s in model.steering], dtype=float)
         hi = np.array([s.upper for s in model.steering], dtype=float)
         self._steer_limits = (lo[self._steer_order], hi[self._steer_order])
+        self._twist_limits = twist_limits(np.asarray(model.wheel_position_nominal)[:, :2],
+                                          model.wheel_radius, max_speed)
 
         # Mutable settings read by the physics thread (plain attribute reads).
         self._steps_per_publish = self._steps_for(publish_rate, physics_rate)
@@ -245,10 +249,14 @@ class SimulatorNode(Node):
 
     @staticmethod
     def _check_pose(value):
+        from terrasim_ros.core.terrain import MAX_ABS_POSITION, MAX_ABS_YAW
         pose = [float(v) for v in (value if value is not None else [])]
-        if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
-            raise ValueError(f'parameter initial_pose must be 3 finite numbers [x, y, yaw], '
-                             f'got {list(value) if value is not None else value}')
+        if len(pose) != 3 or not all(math.isfinite(v) for v in pose) \
+                or max(abs(pose[0]), abs(pose[1])) > MAX_ABS_POSITION \
+                or abs(pose[2]) > MAX_ABS_YAW:
+            raise ValueError(f'parameter initial_pose must be 3 finite numbers [x, y, yaw] with '
+                             f'|x|, |y| <= {MAX_ABS_POSITION:g} m and |yaw| <= {MAX_ABS_YAW:g} '
+                             f'rad, got {list(value) if value is not None else value}')
         return tuple(pose)
 
     def _joint_order(self, name, model_joints):
@@ -374,7 +382,13 @@ class SimulatorNode(Node):
         except CommandError as exc:
             self._reject(str(exc))
             return
-        self._mux.submit(Command(TWIST, values, self._sim_time, CMD_VEL))
+        values, clamped = clamp_twist(*values, *self._twist_limits)   # before any arithmetic
+        if clamped:
+            self.get_logger().warning(
+                f'{CMD_VEL}: |linear.x| <= {self._twist_limits[0]:.3g} m/s and |angular.z| <= '
+                f'{self._twist_limits[1]:.3g} rad/s (every wheel saturated); clamped',
+                throttle_duration_sec=2.0)
+        self._mux.submit(Command(TWIST, values, self._sim_time, CMD_VEL, clamped))
 
     def _on_wheels(self, msg: Float64MultiArray):
         self._record_command(WHEEL_COMMANDS, msg)

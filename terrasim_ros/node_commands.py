@@ -61,6 +61,29 @@ def check_twist(linear_x: float, angular_z: float, *, source: str = 'cmd_vel') -
     return vx, wz
 
 
+def twist_limits(wheel_xy, radius, max_speed) -> tuple:
+    """``(max_vx m/s, max_wz rad/s)`` beyond which every wheel is saturated anyway.
+
+    ``wheel_xy`` (nw, 2) nominal wheel positions in the base frame (m),
+    ``radius`` and ``max_speed`` (nw,) (m, rad/s).  A twist clamped to these
+    bounds drives the rover exactly as the unclamped one would (the motors
+    clip each wheel to ``max_speed``), but keeps every product finite.
+    """
+    v = np.asarray(max_speed, dtype=float) * np.asarray(radius, dtype=float)
+    y = np.abs(np.asarray(wheel_xy, dtype=float)[:, 1])
+    max_vx = float(np.max(v)) * 2.0
+    off = y > 1e-6
+    max_wz = float(np.max(v[off] / y[off])) * 2.0 if off.any() else 100.0
+    return max_vx, max_wz
+
+
+def clamp_twist(vx: float, wz: float, max_vx: float, max_wz: float) -> tuple:
+    """``((vx, wz), n_clamped)`` with ``|vx| <= max_vx`` and ``|wz| <= max_wz`` (finite input)."""
+    cx = min(max(vx, -max_vx), max_vx)
+    cz = min(max(wz, -max_wz), max_wz)
+    return (cx, cz), int(cx != vx) + int(cz != wz)
+
+
 def check_array_command(data: Sequence[float], *, names: Sequence[str], lower: np.ndarray,
                         upper: np.ndarray, order: Optional[np.ndarray] = None,
                         source: str = 'commands', unit: str = '') -> tuple:

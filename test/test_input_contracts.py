@@ -127,3 +127,43 @@ def test_scenario_terrain_accepts_package_urls(tmp_path):
         'terrain: flat', 'terrain: package://terrasim_ros/config/terrains/none.asc'))
     with pytest.raises(ScenarioError, match='terrain.*not found'):
         load_scenario(path)
+
+
+# ----------------------------------------------------------------------------- commands, poses
+
+@pytest.mark.parametrize('rover', ['el_dorado_ii', 'rocker_bogie_6w'])
+def test_clamped_twist_saturates_every_wheel_like_the_unclamped_one(rover):
+    """Clamping cmd_vel to twist_limits changes nothing the motors would not clip anyway."""
+    import warnings
+    from terrasim_ros.core.engine import Simulator
+    from terrasim_ros.node_commands import clamp_twist, twist_limits
+    sim = Simulator(rover, 'toyoura_flat', 'flat')
+    m = sim.model
+    max_speed = np.array([w.max_speed for w in m.wheels])
+    limits = twist_limits(np.asarray(m.wheel_position_nominal)[:, :2], m.wheel_radius, max_speed)
+    for vx, wz in ((1e308, 0.0), (-1e308, 0.0), (0.0, 1e308), (1e308, -1e308), (5.0, 50.0)):
+        (cx, cz), n = clamp_twist(vx, wz, *limits)
+        assert n == int(abs(vx) > limits[0]) + int(abs(wz) > limits[1])
+        with warnings.catch_warnings():
+            warnings.simplefilter('error')        # no overflow on the clamped values
+            sim.set_body_twist(cx, cz)
+        w = sim._cmd_w                            # the commanded wheel spin rates (nw,)
+        assert np.all(np.isfinite(w))
+        # every wheel beyond its limit, with the sign the unclamped twist gives
+        ref = (np.sign(vx) - np.sign(wz) * np.sign(np.asarray(m.wheel_position_nominal)[:, 1])
+               * (abs(wz) > 0))
+        sat = np.abs(w) >= max_speed - 1e-9
+        assert np.all(sat | (np.abs(ref) < 1e-12)), (vx, wz, w)
+
+
+def test_pose_bounds_in_scenarios(tmp_path):
+    from terrasim_ros.core.scenario import ScenarioError, load_scenario
+    path = tmp_path / 'pose.yaml'
+    for pose, key in (('{x: 1.0e15}', 'initial_pose.x'), ('{y: -1.0e7}', 'initial_pose.y'),
+                      ('{yaw: 1.0e308}', 'initial_pose.yaw')):
+        path.write_text(SCENARIO.format(duration=1.0) + f'initial_pose: {pose}\n')
+        with pytest.raises(ScenarioError) as info:
+            load_scenario(path)
+        assert info.value.key == key
+    path.write_text(SCENARIO.format(duration=1.0) + 'initial_pose: {x: 1.0e5, yaw: 6.0}\n')
+    assert load_scenario(path).initial_pose.x == 1.0e5

@@ -254,3 +254,38 @@ def test_test_hook_is_off_without_the_environment_variable(tmp_path, ros_env):
         probe.close()
         assert proc.stop() == 0
     assert os.environ.get(TEST_HOOKS_ENV, '') == ''
+
+
+# ----------------------------------------------------------------------------- contracts
+
+def test_huge_commands_are_clamped_and_counted_and_poses_bounded(node):
+    from geometry_msgs.msg import Twist
+    proc, probe = node()
+    pub = probe.publisher('/cmd_vel', Twist)
+    msg = Twist()
+    msg.linear.x = 1e308
+    msg.angular.z = -1e308
+    for _ in range(5):
+        pub.publish(msg)
+    st, values = wait_status(probe, lambda st, v: int(v.get('commands_clamped', 0)) >= 2,
+                             'clamped commands in diagnostics')
+    assert values['commands_rejected'] == '0'
+    assert_clock_advances(probe, proc)
+    results = probe.set_parameters({'initial_pose': [1e15, 0.0, 0.0]})
+    assert not results[0].successful and '1e+06 m' in results[0].reason
+    assert probe.call(Trigger, 'reset', timeout=WAIT).success
+    assert_clock_advances(probe, proc)
+    out = proc.output()
+    import re
+    assert 'RuntimeWarning' not in out and not re.search(r'\binf\b', out), out[-2000:]
+
+
+def test_physics_rate_outside_the_stable_range_is_refused(tmp_path, ros_env):
+    proc = NodeProcess({'terrain': 'flat', 'physics_rate': 20.0}, env=ros_env,
+                       log=tmp_path / 'node.log').start()
+    try:
+        proc.proc.wait(WAIT)
+    finally:
+        code = proc.stop()
+    assert code == 1
+    assert 'cannot start' in proc.output() and 'physics_rate' in proc.output()

@@ -182,12 +182,15 @@ def test_error_non_positive(files):
 
 
 def test_error_dt_longer_than_duration(files):
-    expect_error(files, BASE.replace('duration: 4.0', 'duration: 0.01\ndt: 0.05'), 'dt',
+    expect_error(files, BASE.replace('duration: 4.0', 'duration: 0.001\ndt: 0.002'), 'dt',
                  'longer than the duration')
 
 
 def test_error_dt_too_large(files):
-    expect_error(files, BASE + 'dt: 0.5\n', 'dt', '<= 0.05')
+    # the stable step range (issue 13): dt in [1e-4, 0.02] s
+    expect_error(files, BASE + 'dt: 0.5\n', 'dt', '<= 0.02')
+    expect_error(files, BASE + 'dt: 0.03\n', 'dt', '<= 0.02')
+    expect_error(files, BASE + 'dt: 1.0e-12\n', 'dt', '>= 0.0001')
 
 
 def test_error_publish_rate_faster_than_physics(files):

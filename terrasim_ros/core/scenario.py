@@ -21,7 +21,7 @@ File format (every key; units SI unless the key says ``_deg``)::
       yaw: 0.0                    # rad  (or yaw_deg: degrees; not both)
     duration: 8.0                 # required, s, > 0, <= max_duration
     max_duration: 86400.0         # optional, s, guard on duration; default one day
-    dt: 0.005                     # optional, s, (0, 0.05]; default: the engine's DEFAULT_DT
+    dt: 0.005                     # optional, s, [1e-4, 0.02]; default: the engine's DEFAULT_DT
     publish_rate: 50.0            # optional, Hz, bag recording rate; default 50
     inputs:                       # required: exactly one of schedule / driver
       schedule:                   # piecewise-constant segments, run in order from t = 0
@@ -363,6 +363,14 @@ def _join(prefix: str, key: str) -> str:
 _TOP_KEYS = ('name', 'description', 'rover', 'soil', 'terrain', 'initial_pose',
              'duration', 'max_duration', 'dt', 'publish_rate', 'inputs', 'experiment')
 
+#: The stable engine step range (s), found by driving el_dorado_ii on
+#: random:0 at (0.1 m/s, 0.1 rad/s) for 3 s (issue 13): dt = 0.03, 0.04,
+#: 0.05 s fail (wheel spin-up, sinkage); dt = 0.02 s runs but drifts (speed
+#: 0.142 m/s vs 0.107 m/s converged at dt <= 0.005 s); below 1e-4 s the
+#: set-down alone takes minutes.  The node's physics_rate range is 1/dt.
+MIN_DT = 1.0e-4
+MAX_DT = 0.02
+
 #: Default guard on ``duration`` (s of simulated time): one simulated day.
 #: A scenario may raise it with its own ``max_duration`` key.
 DEFAULT_MAX_DURATION = 86400.0
@@ -418,7 +426,7 @@ def parse_scenario(data, *, source: str = '<memory>', base_dir=None,
                         f'(set max_duration in the scenario to run longer)')
     dt = None
     if 'dt' in top and top['dt'] is not None:
-        dt = ctx.number(top['dt'], 'dt', positive=True, maximum=0.05)
+        dt = ctx.number(top['dt'], 'dt', positive=True, minimum=MIN_DT, maximum=MAX_DT)
         if dt > duration:
             raise ctx.error('dt', f'step {dt} s is longer than the duration {duration} s')
     publish_rate = DEFAULT_PUBLISH_RATE
@@ -481,12 +489,14 @@ def _parse_pose(ctx: _Ctx, value) -> Pose2D:
     pose = ctx.mapping(value, key, ('x', 'y', 'yaw', 'yaw_deg'))
     if 'yaw' in pose and 'yaw_deg' in pose:
         raise ctx.error(_join(key, 'yaw_deg'), 'give yaw (rad) or yaw_deg, not both')
-    x = ctx.number(pose.get('x', 0.0), _join(key, 'x'))
-    y = ctx.number(pose.get('y', 0.0), _join(key, 'y'))
+    from terrasim_ros.core.terrain import MAX_ABS_POSITION as B, MAX_ABS_YAW as Y
+    x = ctx.number(pose.get('x', 0.0), _join(key, 'x'), minimum=-B, maximum=B)
+    y = ctx.number(pose.get('y', 0.0), _join(key, 'y'), minimum=-B, maximum=B)
     if 'yaw_deg' in pose:
-        yaw = math.radians(ctx.number(pose['yaw_deg'], _join(key, 'yaw_deg')))
+        yaw = math.radians(ctx.number(pose['yaw_deg'], _join(key, 'yaw_deg'),
+                                      minimum=-math.degrees(Y), maximum=math.degrees(Y)))
     else:
-        yaw = ctx.number(pose.get('yaw', 0.0), _join(key, 'yaw'))
+        yaw = ctx.number(pose.get('yaw', 0.0), _join(key, 'yaw'), minimum=-Y, maximum=Y)
     return Pose2D(x, y, wrap_angle(yaw))
 
 

@@ -48,6 +48,13 @@ DEFAULT_MAX_CELLS = 25_000_000
 #: (Mars: about -8 km to +22 km); beyond this bound a height is bad data (a
 #: 1e308 cell would overflow every slope and contact computation).
 MAX_ABS_HEIGHT = 1.0e6
+#: Largest magnitude (m) of a pose coordinate (initial poses, resets): the
+#: terrain continues with its edge height outside its extent, so a pose need
+#: not lie on the map, but beyond this bound float64 positions lose the
+#: millimetre (at 1e6 m the spacing of doubles is 1.2e-10 m; at 1e15 m, 0.1 m).
+MAX_ABS_POSITION = 1.0e6
+#: Largest magnitude (rad) of a pose yaw.
+MAX_ABS_YAW = 1.0e3
 
 #: Default generator grid: the paper's 5 m x 5 m rough-terrain run drives the
 #: rover from (0.5, 0.5) to (5, 5); the default map spans [-1, 7] x [-1, 7].
