@@ -30,7 +30,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    try:
+        parser = build_parser()         # imports every subcommand (numpy, ROS messages...)
+    except KeyboardInterrupt:           # Ctrl-C before anything started: nothing to finish
+        return 130
     args = parser.parse_args(argv)
     if not getattr(args, 'func', None):
         parser.print_help()

@@ -28,12 +28,22 @@ Schedule segments change at the step nearest to their start time; the goal
 driver is evaluated every publish period on the newest state.  The last state
 is always recorded, so the bag's last odometry is the run's final pose.
 
-Ctrl-C (SIGINT) during the loop ends the run at the next step boundary; the
-bag is closed normally (complete), the summary says ``"interrupted": true`` and
-:attr:`RunResult.interrupted` is True.  A second Ctrl-C interrupts at once
-(the bag is still closed).  A :class:`~terrasim_ros.core.engine.SimulationError`
-also closes the bag and writes the summary (with ``"error"``) before it is
-raised again.
+Interrupts (:mod:`terrasim_ros.run_control`): SIGINT (Ctrl-C) or SIGTERM at
+any instant of the run - set-up, a step, a bag write, the summary, the plots -
+ends it at the next step boundary (set-up first completes); the bag is closed
+normally (complete, with metadata.yaml), summary.json is written for exactly
+what the bag holds with ``"interrupted": true`` and ``"signal"``, the plots
+are skipped, :attr:`RunResult.interrupted` is True and
+:attr:`RunResult.exit_code` 130 (SIGINT) or 143 (SIGTERM).  A second signal
+interrupts the physics at once (never a write).  A
+:class:`~terrasim_ros.core.engine.SimulationError` also closes the bag and
+writes the summary (with ``"error"``) before it is raised again.
+
+Memory: samples stream to the bag; the summary is computed incrementally
+(:class:`~terrasim_ros.run_control.RunningSummary`), so with
+``keep_series=False`` (what ``terrasim run`` uses) memory does not grow with
+the duration.  summary.json is written before the plots are drawn (``"plots":
+[]``) and rewritten with their paths afterwards.
 
 This module imports ROS message packages but never initialises rclpy.
 """
@@ -41,9 +51,7 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -189,6 +197,8 @@ class RunResult:
     final: Any
     plots: list = field(default_factory=list)
     interrupted: bool = False
+    #: 0, or 130/143 when SIGINT/SIGTERM ended the run.
+    exit_code: int = 0
 
     @property
     def summary_path(self) -> Path:
@@ -209,10 +219,8 @@ def summarize(series: RunSeries, final, *, scenario: Scenario, dt: float,
     (m, sinkage counted as 0 out of contact); ``energy_used`` (J) is the
     engine's integral of the positive motor power over every step.
     """
-    from terrasim_ros.core.spatial import quat_to_matrix, rpy_from_matrix
     pos = series.base_position
     distance = float(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1))) if len(pos) > 1 else 0.0
-    q = np.asarray(final.base_quaternion, dtype=float)
     sink = np.maximum(series.sinkage, 0.0)
     wheels = {}
     for i, name in enumerate(series.wheel_names):
@@ -222,6 +230,18 @@ def summarize(series: RunSeries, final, *, scenario: Scenario, dt: float,
             'sinkage_mean': float(np.mean(sink[:, i])),
             'sinkage_peak': float(np.max(sink[:, i])),
         }
+    return _summary_dict(final, scenario=scenario, dt=dt, steps=steps, wall_time=wall_time,
+                         interrupted=interrupted, error=error, goal_reached=goal_reached,
+                         message_count=message_count, samples=len(series.time),
+                         distance=distance,
+                         displacement=float(np.hypot(*(pos[-1, :2] - pos[0, :2]))),
+                         wheels=wheels)
+
+
+def _summary_dict(final, *, scenario, dt, steps, wall_time, interrupted, error, goal_reached,
+                  message_count, samples, distance, displacement, wheels) -> dict:
+    from terrasim_ros.core.spatial import quat_to_matrix, rpy_from_matrix
+    q = np.asarray(final.base_quaternion, dtype=float)
     sim_time = float(final.time)
     return {
         'scenario': scenario.name,
@@ -236,13 +256,13 @@ def summarize(series: RunSeries, final, *, scenario: Scenario, dt: float,
         'dt': dt,
         'steps': int(steps),
         'publish_rate': scenario.publish_rate,
-        'samples': int(len(series.time)),
+        'samples': int(samples),
         'messages': int(message_count),
         'interrupted': bool(interrupted),
         'error': error,
         'goal_reached': goal_reached,
-        'distance': distance,
-        'displacement': float(np.hypot(*(pos[-1, :2] - pos[0, :2]))),
+        'distance': float(distance),
+        'displacement': float(displacement),
         'final_pose': {
             'position': [float(v) for v in final.base_position],
             'orientation': [float(v) for v in q],
@@ -319,32 +339,6 @@ def _ns(t: float) -> int:
 
 # ----------------------------------------------------------------------------- the run
 
-class _Interrupt:
-    """SIGINT -> a flag checked at step boundaries (main thread only); a second SIGINT raises."""
-
-    def __init__(self):
-        self.flag = threading.Event()
-        self._old = None
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            try:
-                self._old = signal.signal(signal.SIGINT, self._handler)
-            except (ValueError, OSError):
-                self._old = None
-        return self
-
-    def _handler(self, signum, frame):
-        if self.flag.is_set():
-            raise KeyboardInterrupt
-        self.flag.set()
-
-    def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-        return False
-
-
 def load_model(scenario: Scenario):
     """Load (rover, soil, dem) named by the scenario; errors name the scenario key."""
     from terrasim_ros.core.rover import load_rover
@@ -380,17 +374,37 @@ def _isatty(stream) -> bool:
 
 def run_scenario(scenario: Scenario, out_dir, *, progress: Any = 'auto', plots: bool = True,
                  publish_rate: float | None = None, duration: float | None = None,
-                 bag_options: dict | None = None) -> RunResult:
+                 bag_options: dict | None = None, keep_series: bool = True,
+                 interrupts=None) -> RunResult:
     """Run ``scenario`` headless into the bag directory ``out_dir``; see the module docstring.
 
     ``progress``: ``'auto'`` (a tqdm bar on stderr when it is a TTY, shown once
     the run has taken :data:`PROGRESS_MIN_WALL` s), True (always) or False.
     ``plots``: draw the PNG plots from the bag.  ``publish_rate`` (Hz) and
     ``duration`` (s) override the scenario's.  ``bag_options``: keyword
-    arguments for :class:`~terrasim_ros.rosbag.BagWriter`.
+    arguments for :class:`~terrasim_ros.rosbag.BagWriter`.  ``keep_series``:
+    keep every sample in :attr:`RunResult.series` (memory grows with the
+    duration); False streams the samples to the bag only (``series`` is None;
+    the summary is computed incrementally either way).  ``interrupts``: an
+    entered :class:`~terrasim_ros.run_control.Interrupts` of the caller (the
+    CLI installs it before it reads the scenario); default: one for this run.
     """
+    from terrasim_ros.run_control import Interrupts
+    if interrupts is not None:
+        return _run(scenario, out_dir, interrupts, progress=progress, plots=plots,
+                    publish_rate=publish_rate, duration=duration, bag_options=bag_options,
+                    keep_series=keep_series)
+    with Interrupts() as stop:
+        return _run(scenario, out_dir, stop, progress=progress, plots=plots,
+                    publish_rate=publish_rate, duration=duration, bag_options=bag_options,
+                    keep_series=keep_series)
+
+
+def _run(scenario, out_dir, stop, *, progress, plots, publish_rate, duration, bag_options,
+         keep_series) -> RunResult:
     from terrasim_ros.core.engine import Simulator, SimulationError
     from terrasim_ros.rosbag import BagWriter
+    from terrasim_ros.run_control import RunningSummary
     if publish_rate is not None or duration is not None:
         scenario = scenario.with_changes(
             publish_rate=float(publish_rate or scenario.publish_rate),
@@ -406,91 +420,110 @@ def run_scenario(scenario: Scenario, out_dir, *, progress: Any = 'auto', plots: 
     total = max(1, int(round(scenario.duration / dt)))
     spp = max(1, int(round(1.0 / (scenario.publish_rate * dt))))
     driver = scenario.inputs if isinstance(scenario.inputs, GoalDriver) else None
-    changes = set() if driver is not None else {
-        int(round(b / dt)) for b in scenario.inputs.boundaries(scenario.duration)}
+    changes = sorted(set() if driver is not None else {
+        int(round(b / dt)) for b in scenario.inputs.boundaries(scenario.duration)})
 
     out_dir = Path(out_dir)
     writer = BagWriter(out_dir, **(bag_options or {}))
     out_dir = writer.directory
-    series = _SeriesBuilder()
+    series = _SeriesBuilder() if keep_series else None
+    stats = RunningSummary()
     error = None
     interrupted = False
     goal_reached = False if driver is not None else None
     wall0 = time.monotonic()
-    bar = _progress_bar(progress, total * dt)
+    bar = None
     snap = sim.snapshot()
     k = 0
     failure = None
     message_count = 0
+    inputs = None
     try:
+        bar = _progress_bar(progress, total * dt)
         recorder = _Recorder(writer, rover, dem)
         recorder.latched(float(snap.time))
 
         def record(state):
             recorder.state(state)
-            series.add(state)
+            stats.add(state)
+            if series is not None:
+                series.add(state)
 
         record(snap)
-        inputs = None
-        with _Interrupt() as stop:
-            try:
-                while k < total:
-                    if stop.flag.is_set():
-                        interrupted = True
-                        break
-                    tick = k % spp == 0
-                    if driver is not None:
-                        if tick or inputs is None:
-                            inputs = _driver_inputs(driver, snap)
-                    else:
-                        inputs = scenario.inputs.inputs_at((k + 0.5) * dt)
-                    if tick or k in changes:
-                        _apply(sim, inputs, nw, ns)
-                        recorder.inputs(float(snap.time), inputs, nw, ns)
-                        series.set_inputs(inputs)
-                    if driver is not None and inputs.goal_reached:
-                        goal_reached = True
-                        if driver.stop_at_goal:
-                            break
-                    nxt = min((k // spp + 1) * spp, total,
-                              min((c for c in changes if c > k), default=total))
-                    try:
-                        sim.step(nxt - k)
-                    except SimulationError as exc:
-                        failure = exc
-                        error = str(exc)
-                        k = int(sim.steps)
-                        snap = sim.snapshot()
-                        break
-                    k = nxt
-                    snap = sim.snapshot()
-                    if k % spp == 0 or k == total:
-                        record(snap)
-                    if bar is not None:
-                        bar.update(round(float(snap.time), 3) - bar.n)
-            except KeyboardInterrupt:
+        change_set = set(changes)
+        next_change = iter(changes)
+        change = next(next_change, total)
+        while k < total:
+            if stop.flag.is_set():
                 interrupted = True
-                snap = sim.snapshot()
+                break
+            tick = k % spp == 0
+            while change <= k:
+                change = next(next_change, total)
+            if driver is not None:
+                if tick or inputs is None:
+                    inputs = _driver_inputs(driver, snap)
+            else:
+                inputs = scenario.inputs.inputs_at((k + 0.5) * dt)
+            if tick or k in change_set:
+                _apply(sim, inputs, nw, ns)
+                recorder.inputs(float(snap.time), inputs, nw, ns)
+                if series is not None:
+                    series.set_inputs(inputs)
+            if driver is not None and inputs.goal_reached:
+                goal_reached = True
+                if driver.stop_at_goal:
+                    break
+            nxt = min((k // spp + 1) * spp, total, change)
+            try:
+                with stop.steps():
+                    sim.step(nxt - k)
+            except SimulationError as exc:
+                failure = exc
+                error = str(exc)
                 k = int(sim.steps)
-        if series.last_snapshot() is not snap and float(snap.time) != series.last_time():
+                snap = sim.snapshot()
+                break
+            except KeyboardInterrupt:          # a second signal during the steps
+                interrupted = True
+                k = int(sim.steps)
+                snap = sim.snapshot()
+                break
+            k = nxt
+            snap = sim.snapshot()
+            if k % spp == 0 or k == total:
+                record(snap)
+            if bar is not None:
+                bar.update(round(float(snap.time), 3) - bar.n)
+        if stop.flag.is_set():
+            interrupted = True
+        if stats.last_snapshot is not snap and float(snap.time) != stats.last_time:
             record(snap)
-        series.set_inputs(inputs)
+        if series is not None:
+            series.set_inputs(inputs)
         message_count = recorder.count
     finally:
         if bar is not None:
             bar.close()
         writer.close()
     wall = time.monotonic() - wall0
-    run_series = series.build()
-    summary = summarize(run_series, snap, scenario=scenario, dt=dt, steps=k,
-                        wall_time=wall, interrupted=interrupted, error=error,
-                        goal_reached=goal_reached, message_count=message_count)
+    summary = _summary_dict(snap, scenario=scenario, dt=dt, steps=k, wall_time=wall,
+                            interrupted=interrupted, error=error, goal_reached=goal_reached,
+                            message_count=message_count, samples=stats.samples,
+                            distance=stats.distance, displacement=stats.displacement,
+                            wheels=stats.wheels())
+    if stop.signal_name is not None:
+        summary['signal'] = stop.signal_name
     result = RunResult(scenario=scenario, out_dir=out_dir, summary=summary,
-                       series=run_series, final=snap, interrupted=interrupted)
-    if plots and failure is None:
+                       series=series.build() if series is not None else None, final=snap,
+                       interrupted=interrupted)
+    result.exit_code = stop.exit_code if interrupted else 0
+    summary['plots'] = []
+    _write_json(out_dir / 'summary.json', summary)     # complete before the plots start
+    if plots and failure is None and not stop.flag.is_set():
         result.plots = _draw_plots(out_dir, dem, scenario.name)
         summary['plots'] = [str(p.relative_to(out_dir)) for p in result.plots]
-    _write_json(out_dir / 'summary.json', summary)
+        _write_json(out_dir / 'summary.json', summary)
     if failure is not None:
         raise failure
     return result

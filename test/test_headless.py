@@ -279,13 +279,23 @@ def test_sigint_leaves_a_complete_bag(tmp_path, ros_env):
                              '--out', str(out), '--no-plots', '--no-progress'],
                             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60
+        # Wait until the run is stepping: the bag grows past what set-up writes
+        # (robot_description and the terrain marker).  Under CPU load set-up
+        # can take many seconds; a fixed size was reached by set-up alone, so
+        # the signal could land before the first step (issue 13).
+        deadline = time.monotonic() + 120
         mcap = out / 'bag_0.mcap'
+        first = None
         while time.monotonic() < deadline:
-            if mcap.exists() and mcap.stat().st_size > 50_000:
+            size = mcap.stat().st_size if mcap.exists() else 0
+            if first is None and size > 0:
+                first = size
+            if first is not None and size > first + 50_000:
                 break
             assert proc.poll() is None, proc.communicate()
             time.sleep(0.1)
+        else:
+            pytest.fail('the run never started stepping within 120 s')
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     finally:

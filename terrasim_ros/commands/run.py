@@ -3,7 +3,9 @@
 ``DIR`` becomes the bag (``DIR/metadata.yaml``, ``DIR/<name of DIR>_0.mcap``);
 ``DIR/summary.json`` and ``DIR/plots/*.png`` are written beside it.  Exit
 codes: 0 done, 1 bad scenario or failed simulation (the bag up to the failure
-is complete), 130 interrupted by Ctrl-C (the bag is complete).
+is complete), 130 interrupted by Ctrl-C (SIGINT), 143 by SIGTERM (the bag and
+summary.json are complete).  Samples stream to the bag: memory does not grow
+with the duration.
 """
 from __future__ import annotations
 
@@ -47,11 +49,17 @@ def main(args) -> int:
     from terrasim_ros.headless import run_scenario
     _positive(args.duration, 'duration')
     _positive(args.publish_rate, 'publish-rate')
-    scenario = load_scenario(args.scenario)
+    from terrasim_ros.run_control import Interrupts
     try:
-        result = run_scenario(scenario, args.out, progress=args.progress,
-                              plots=not args.no_plots, publish_rate=args.publish_rate,
-                              duration=args.duration)
+        with Interrupts() as stop:      # from here on a signal ends the run cleanly
+            scenario = load_scenario(args.scenario)
+            if stop.flag.is_set():
+                print(f'terrasim run: interrupted ({stop.signal_name}) before the run started; '
+                      'nothing was written', file=sys.stderr)
+                return stop.exit_code
+            result = run_scenario(scenario, args.out, progress=args.progress,
+                                  plots=not args.no_plots, publish_rate=args.publish_rate,
+                                  duration=args.duration, keep_series=False, interrupts=stop)
     except SimulationError as exc:
         print(f'terrasim run: simulation failed: {exc}\n'
               f'terrasim run: the bag up to the failure is in {args.out}', file=sys.stderr)
@@ -67,7 +75,7 @@ def main(args) -> int:
     if result.plots:
         print(f'plots: {result.out_dir / "plots"} ({len(result.plots)} PNG)')
     if result.interrupted:
-        print('terrasim run: interrupted; the bag is complete up to '
-              f't = {s["duration"]:.3f} s', file=sys.stderr)
-        return 130
+        print(f'terrasim run: interrupted ({s.get("signal") or "SIGINT"}); the bag and '
+              f'summary are complete up to t = {s["duration"]:.3f} s', file=sys.stderr)
+        return result.exit_code or 130
     return 0
