@@ -19,7 +19,9 @@ advancing).  Per fault one line; the last line is exactly::
     faults tried=<n> node_alive=<yes|no> clock_gaps_over_1s=<k>
 
 ``clock_gaps_over_1s`` counts gaps of more than 1 s of wall time between
-consecutive ``/clock`` messages while the node was meant to be running.
+consecutive ``/clock`` messages while the node was meant to be running (the
+error state before ``~/reset`` halts ``/clock`` by design: such a gap is
+printed but not counted).
 Run: ``.venv/bin/python bench/faults.py`` (DDS kept local as in the Makefile).
 """
 from __future__ import annotations
@@ -92,10 +94,12 @@ class Campaign:
     def __init__(self, probe, proc):
         self.probe, self.proc = probe, proc
         self.tried = 0
-        self.quiet = []          # (t0, t1) wall windows where /clock may stop (none planned)
+        self.starts = []         # (monotonic start time, label) of each fault
+        self.halts = []          # (t0, t1): the error state halts /clock by design
 
     def fault(self, label, func):
         self.tried += 1
+        self.starts.append((time.monotonic(), label))
         try:
             outcome = func()
         except Exception as exc:  # noqa: BLE001 - a failed call is an outcome too
@@ -190,10 +194,12 @@ def main() -> int:
         probe.set_parameters({'auto_reset': False})
 
         def manual():
+            t0 = time.monotonic()
             c.call(Trigger, inject)
             err = c.wait_value('error', bool, timeout=30.0)
             step = c.call(Trigger, 'step')
             reset = c.call(Trigger, 'reset')
+            c.halts.append((t0, time.monotonic()))
             return f'error={bool(err)} step_refused={not step.success} reset={reset.message}'
         c.fault('SimulationError with ~/reset', manual)
 
@@ -228,10 +234,15 @@ def main() -> int:
         t1 = last.clock.sec + 1e-9 * last.clock.nanosec
         alive = proc.alive() and t1 > t0 + 0.5
         arrivals = [t for t, _ in probe.timed('/clock')]
-        gaps = sum(1 for a, b in zip(arrivals, arrivals[1:]) if b - a > 1.0)
-        if gaps:
-            worst = max(b - a for a, b in zip(arrivals, arrivals[1:]))
-            print(f'  /clock gaps over 1 s: {gaps} (longest {worst:.2f} s)', flush=True)
+        gaps = 0
+        for a, b in zip(arrivals, arrivals[1:]):
+            if b - a > 1.0:
+                during = ([lab for t, lab in c.starts if t <= a] or ['start-up'])[-1]
+                halted = any(h0 <= a and b <= h1 + 0.5 for h0, h1 in c.halts)
+                gaps += not halted
+                print(f'  /clock gap of {b - a:.2f} s during: {during}'
+                      + (' (error state until ~/reset: by design, not counted)' if halted
+                         else ''), flush=True)
     except Exception as exc:  # noqa: BLE001 - reported in the last line
         print(f'campaign aborted: {type(exc).__name__}: {exc}', flush=True)
     finally:

@@ -73,6 +73,14 @@ def _mcap_size(out):
     return files[0].stat().st_size if files else 0
 
 
+def _grown(out, state, nbytes):
+    """True once the bag is ``nbytes`` past its size when first seen (set-up writes)."""
+    size = _mcap_size(out)
+    if size and 'first' not in state:
+        state['first'] = size
+    return 'first' in state and size > state['first'] + nbytes
+
+
 #: When to send the signal: (scenario duration s, name, condition(out, state)).
 #: Conditions follow the run's own progress, so the instants are the same
 #: phases however slow the machine is.
@@ -81,10 +89,8 @@ INSTANTS = [
     (600.0, 'during imports', lambda out, st: time.monotonic() - st['t0'] > 1.0),
     (600.0, 'as the bag appears', lambda out, st: out.exists()),
     (600.0, 'at the first bag bytes', lambda out, st: _mcap_size(out) > 0),
-    (600.0, 'during the first steps', lambda out, st: _mcap_size(out) > st.setdefault(
-        'first', _mcap_size(out) or 10**12) + 20_000),
-    (600.0, 'after many steps', lambda out, st: _mcap_size(out) > st.setdefault(
-        'first', _mcap_size(out) or 10**12) + 400_000),
+    (600.0, 'during the first steps', lambda out, st: _grown(out, st, 20_000)),
+    (600.0, 'after many steps', lambda out, st: _grown(out, st, 400_000)),
     (1.0, 'while the summary is written', lambda out, st: (out / 'summary.json.tmp').exists()
         or (out / 'summary.json').exists()),
     (1.0, 'during the plots', lambda out, st: (out / 'plots').exists()),

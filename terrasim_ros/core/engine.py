@@ -600,6 +600,14 @@ class Simulator:
                     raise SimulationError(self._steps, self._time,
                                           f'set_terrain: non-finite {name} after the set-down '
                                           f'on {dem.source}')
+            # the plane under the wheels must be one a rover can stand on (as scenario
+            # slopes, < 60 deg): a spike under one wheel tips the set-down plane over
+            tilt = math.degrees(math.acos(min(1.0, max(-1.0, float(
+                quat_to_matrix(st.base_quaternion)[2, 2])))))
+            if tilt >= 60.0:
+                raise SimulationError(self._steps, self._time,
+                                      f'set_terrain: the rover would stand tilted by {tilt:.1f} '
+                                      f'deg (>= 60) on {dem.source}')
             self._last = last
         except BaseException:
             self.__dict__.clear()
