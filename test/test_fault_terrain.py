@@ -98,3 +98,16 @@ def test_good_terrain_after_a_rejected_one_is_adopted():
     _assert_same(a, b)
     a.step(20)
     assert np.all(np.isfinite(a.snapshot().base_position))
+
+
+def test_a_set_down_tipped_over_by_a_spike_is_rejected_and_reset_still_works():
+    """A tall spike under one wheel tilts the set-down plane past 60 deg: rejected
+    (accepted, it left a terrain on which every later reset failed)."""
+    sim = Simulator('el_dorado_ii', 'toyoura_flat', 'flat')
+    bad = _spike_under_wheel(sim, 1.0e3)
+    with pytest.raises(Exception, match='tilted by|wheel radius'):   # noqa: B017
+        sim.set_terrain(bad)
+    sim.reset(0.0, 0.0, 0.0)
+    sim.set_body_twist(0.1, 0.0)
+    sim.step(20)
+    assert np.all(np.isfinite(sim.snapshot().base_position))
