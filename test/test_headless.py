@@ -305,7 +305,9 @@ def test_sigint_leaves_a_complete_bag(tmp_path, ros_env):
     assert (out / 'metadata.yaml').is_file()
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['interrupted'] is True
-    assert 0.0 < summary['duration'] < 600.0
+    # usually mid-run; under heavy load the bag can still be growing with set-up's
+    # latched messages when the signal lands: then the run ends at t = 0, just as complete
+    assert 0.0 <= summary['duration'] < 600.0
     (a, _), b = read_rosbags(out), read_mcap(out)
     assert len(a['/odom']) == len(b['/odom']) == summary['samples']
     last = a['/odom'][-1]
