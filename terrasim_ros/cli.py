@@ -44,7 +44,10 @@ def plain_text(doc: str) -> str:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    try:
+        parser = build_parser()         # imports every subcommand (numpy, ROS messages...)
+    except KeyboardInterrupt:           # Ctrl-C before anything started: nothing to finish
+        return 130
     args = parser.parse_args(argv)
     if not getattr(args, 'func', None):
         parser.print_help()
