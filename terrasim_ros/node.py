@@ -193,6 +193,12 @@ class SimulatorNode(Node):
         self._initial_pose = pose
         if pose != (0.0, 0.0, 0.0):   # the Simulator starts set down at (0, 0, 0)
             self._sim.reset(*pose)
+        from terrasim_ros import node_limits
+        self._limits = node_limits
+        limit_types = {n: ParameterType.PARAMETER_DOUBLE for n in node_limits.LIMIT_PARAMETERS}
+        self._double_types.update(limit_types)      # integers accepted here too
+        widen_overrides(self, limit_types)
+        node_limits.declare_limits(self, self._sim, lambda d, **kw: _descriptor(d, **kw))
 
         model = self._model
         wheel_joints = [w.joint for w in model.wheels]
@@ -216,7 +222,7 @@ class SimulatorNode(Node):
         hi = np.array([s.upper for s in model.steering], dtype=float)
         self._steer_limits = (lo[self._steer_order], hi[self._steer_order])
         self._twist_limits = twist_limits(np.asarray(model.wheel_position_nominal)[:, :2],
-                                          model.wheel_radius, max_speed)
+                                          model.wheel_shearing_radius, max_speed)
 
         # Mutable settings read by the physics thread (plain attribute reads).
         self._steps_per_publish = self._steps_for(publish_rate, physics_rate)
@@ -308,6 +314,10 @@ class SimulatorNode(Node):
     def _on_set_parameters(self, params):
         physics_rate = float(self._param('physics_rate'))
         for prm in params:
+            if prm.name in self._limits.LIMIT_PARAMETERS:
+                reason = self._limits.check_limit(prm.name, prm.value)
+                if reason:
+                    return SetParametersResult(successful=False, reason=reason)
             if prm.name == 'initial_pose':
                 try:
                     self._check_pose(prm.value)
@@ -340,6 +350,8 @@ class SimulatorNode(Node):
                 self._wake.set()
             elif prm.name == 'cmd_timeout':
                 self._mux.timeout = float(prm.value)
+            elif prm.name in self._limits.LIMIT_PARAMETERS:
+                self._limits.apply_limits(self._sim, {prm.name: prm.value})
             elif prm.name == 'record' and not prm.value:
                 self._stop_recording()
 

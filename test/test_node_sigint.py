@@ -55,6 +55,45 @@ def test_integer_parameters_are_accepted(tmp_path_factory, ros_env):
         gen.close()
 
 
+def test_command_limit_parameters(tmp_path_factory, ros_env):
+    """diff_drive_controller-style cmd_vel limits: rover-file defaults, integer
+    overrides, run-time changes, bad values refused; cmd_vel ramps at the limit."""
+    from geometry_msgs.msg import Twist
+    gen = start_node(tmp_path_factory, ros_env, terrain='flat', real_time_factor=0,
+                     **{'linear.x.max_acceleration': 1, 'angular.z.max_jerk': 0})
+    proc, probe = next(gen)
+    try:
+        names = ['linear.x.max_acceleration', 'linear.x.max_velocity', 'angular.z.max_jerk',
+                 'angular.z.max_acceleration']
+        got = probe.get_parameters(names)
+        assert got == {'linear.x.max_acceleration': 1.0, 'linear.x.max_velocity': 0.6,
+                       'angular.z.max_jerk': 0.0, 'angular.z.max_acceleration': 1.5}
+        assert not probe.set_parameters({'linear.x.max_acceleration': -1.0})[0].successful
+        assert probe.set_parameters({'linear.x.max_acceleration': 0.2})[0].successful
+        # the commanded wheel speeds ramp: at 0.2 m/s^2 a 0.5 m/s command takes 2.5 s
+        pub = probe.publisher('/cmd_vel', Twist)
+        cmd = Twist()
+        cmd.linear.x = 0.5
+        t0 = None
+        speeds = []
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            pub.publish(cmd)
+            time.sleep(0.02)
+            msgs = probe.messages('/odom')
+            if msgs:
+                st = msgs[-1].header.stamp.sec + 1e-9 * msgs[-1].header.stamp.nanosec
+                t0 = st if t0 is None else t0
+                speeds.append((st - t0, msgs[-1].twist.twist.linear.x))
+                if st - t0 > 1.0:
+                    break
+        t, v = speeds[-1]
+        assert 0.5 < t < 5.0
+        assert v <= 0.2 * t + 0.05, speeds[-5:]        # ramped, not stepped to 0.5
+    finally:
+        gen.close()
+
+
 @pytest.mark.slow
 def test_sigint_with_sim_time_always_exits_0_with_a_complete_bag(tmp_path, ros_env):
     """20 Ctrl-C stops of a recording node with use_sim_time:=true, at varied moments."""
