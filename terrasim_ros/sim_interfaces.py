@@ -189,7 +189,7 @@ class SimulationInterfaces:
             if state:
                 sim.reset(x, y, yaw)
                 node._mux.clear()
-                node._error = ''
+                node._fault.clear()     # as ~/reset: leaves the error state
                 node._time_offset = 0.0 if time else elapsed
             elif time:
                 node._time_offset = -float(sim.time)
@@ -239,7 +239,7 @@ class SimulationInterfaces:
                     if (k + 1) % per == 0 or k == n - 1:
                         node._publish_state()
             except SimulationError as exc:
-                node._error = str(exc)
+                node._fault.enter(exc, clock_time=node._sim_time, paused=node._paused)
                 return done, str(exc)
             return done, ''
         return node._call_in_loop(do, timeout=30.0 + n * 0.05)
@@ -390,7 +390,7 @@ class SimulationInterfaces:
             sim.reset(float(p[0]), float(p[1]), float(yaw))
             node._time_offset = elapsed
             node._mux.clear()
-            node._error = ''
+            node._fault.clear()
         try:
             node._call_in_loop(do)
         except Exception as exc:  # noqa: BLE001

@@ -363,13 +363,9 @@ def _join(prefix: str, key: str) -> str:
 _TOP_KEYS = ('name', 'description', 'rover', 'soil', 'terrain', 'initial_pose',
              'duration', 'max_duration', 'dt', 'publish_rate', 'inputs', 'experiment')
 
-#: The stable engine step range (s), found by driving el_dorado_ii on
-#: random:0 at (0.1 m/s, 0.1 rad/s) for 3 s (issue 13): dt = 0.03, 0.04,
-#: 0.05 s fail (wheel spin-up, sinkage); dt = 0.02 s runs but drifts (speed
-#: 0.142 m/s vs 0.107 m/s converged at dt <= 0.005 s); below 1e-4 s the
-#: set-down alone takes minutes.  The node's physics_rate range is 1/dt.
-MIN_DT = 1.0e-4
-MAX_DT = 0.02
+#: The stable engine step range (s) is the engine's (found by trial, issue 13;
+#: engine.MIN_DT, MAX_DT).  The node's physics_rate range is 1/dt.
+from terrasim_ros.core.engine import MAX_DT, MIN_DT  # noqa: E402
 
 #: Default guard on ``duration`` (s of simulated time): one simulated day.
 #: A scenario may raise it with its own ``max_duration`` key.
