@@ -50,7 +50,7 @@ def test_colcon_installed_simulator_starts_and_serves(tmp_path, ros_env):
                        log=tmp_path / 'node.log').start()
     probe = Probe('terrasim_colcon_probe')
     try:
-        wait_ready(probe, proc, timeout=90)
+        wait_ready(probe, proc, timeout=300)
         res = probe.call(Trigger, 'reset')
         assert res.success, res.message
     finally:

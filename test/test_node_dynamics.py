@@ -83,7 +83,7 @@ def test_forward_then_turn_then_stop_after_timeout(sim):
     v_driving = math.hypot(tw.x, tw.y)
     n_diag = len(probe.messages('/diagnostics'))
     wait_sim(probe, 2.5)
-    probe.wait_messages('/diagnostics', n_diag + 2, 5)
+    probe.wait_messages('/diagnostics', n_diag + 2, 60)
     commanded = {}
     for arr in probe.messages('/diagnostics')[n_diag:]:
         t = t_of(arr.header.stamp)

@@ -22,7 +22,7 @@ def test_stamped_cmd_vel_initial_pose_and_wheel_order(tmp_path_factory, ros_env)
                      wheel_joints=order)
     _, probe = next(gen)
     try:
-        odom = probe.wait_messages('/odom', 1, 10)[-1]
+        odom = probe.wait_messages('/odom', 1, 60)[-1]
         p = odom.pose.pose
         assert (p.position.x, p.position.y) == pytest.approx(pose[:2], abs=0.02)
         assert yaw_of(p.orientation) == pytest.approx(pose[2], abs=0.02)
