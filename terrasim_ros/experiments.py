@@ -149,6 +149,37 @@ def path_deviation(xy: np.ndarray, start, goal) -> np.ndarray:
     return d[0] * rel[:, 1] - d[1] * rel[:, 0]
 
 
+def reference_slip(model, soil, normal_forces, demand: float, *, gravity: float) -> float:
+    """Independent steady-state slip (-): the common slip at which the wheels of
+    ``model`` at the normal forces ``normal_forces`` (nw,) N give a summed drawbar
+    pull equal to ``demand`` (N): each wheel's sinkage from
+    ``terramechanics.steady_state_sinkage`` at its load, its drawbar pull from
+    ``wheel_soil_forces`` (W_bar = the mean load), the slip by brentq.  It shares
+    Eq. 16 with the engine but none of the dynamics, contact geometry, plastic
+    soil, transient slip or controllers.  NaN where the demand is not reachable."""
+    from scipy.optimize import brentq
+    from terrasim_ros.core import terramechanics as tm
+    loads = np.asarray(normal_forces, dtype=float)
+    w_bar = float(loads.mean())
+    geom = [dict(radius=w.radius, width=w.width, lug_height=w.lug_height,
+                 shearing_radius=w.shearing_radius, deformation_radius=w.deformation_radius)
+            for w in model.wheels]
+
+    def total(slip):
+        out = 0.0
+        for load, g in zip(loads, geom):
+            z = tm.steady_state_sinkage(load=float(load), slip=slip, soil=soil, **g)
+            f = tm.wheel_soil_forces(sinkage=np.array([z]), slip=np.array([slip]),
+                                     skid=np.zeros(1), soil=soil, mean_normal_force=w_bar,
+                                     gravity=gravity, **g)
+            out += float(f.drawbar_pull[0])
+        return out - demand
+    try:
+        return float(brentq(total, -0.3, 0.9, xtol=1e-7))
+    except ValueError:
+        return float('nan')
+
+
 # ----------------------------------------------------------------------------- tables
 
 def _sweep_row(kind: str, value: float, ss: dict, wheels, summary: dict) -> dict:
@@ -178,11 +209,12 @@ def format_table(kind: str, rows: list) -> str:
     key = 'resistance_N' if kind == 'drawbar_pull' else 'slope_deg'
     head = 'resistance N' if kind == 'drawbar_pull' else 'slope deg'
     wheels = [k[len('slip_'):] for k in rows[0] if k.startswith('slip_') and k != 'slip_mean']
-    cols = [head, 'slip', 'sinkage mm', 'sum DP N', 'sum FN N', 'speed m/s'] + \
+    cols = [head, 'slip', 'ref. slip', 'sinkage mm', 'sum DP N', 'sum FN N', 'speed m/s'] + \
         [f'slip {w}' for w in wheels]
     lines = ['  '.join(f'{c:>12}' for c in cols)]
     for r in rows:
-        vals = [r[key], r['slip_mean'], 1000 * r['sinkage_mean_m'], r['drawbar_pull_total_N'],
+        vals = [r[key], r['slip_mean'], r.get('reference_slip', float('nan')),
+                1000 * r['sinkage_mean_m'], r['drawbar_pull_total_N'],
                 r['normal_force_total_N'], r['speed_m_s']] + [r[f'slip_{w}'] for w in wheels]
         lines.append('  '.join(f'{v:12.4f}' for v in vals))
     return '\n'.join(lines)
@@ -313,7 +345,12 @@ def run_experiment(name, out_dir, *, values=None, duration: float | None = None,
         results.append(res)
         if kind != 'rough_terrain':
             ss = steady_state(res.series, t0)
-            rows.append(_sweep_row(kind, value, ss, res.series.wheel_names, res.summary))
+            row = _sweep_row(kind, value, ss, res.series.wheel_names, res.summary)
+            demand = (float(value) if kind == 'drawbar_pull' else
+                      rover.total_mass * gravity * math.sin(math.radians(float(value))))
+            row['reference_slip'] = reference_slip(rover, load_model(sc)[1], ss['normal_force'],
+                                                   demand, gravity=gravity)
+            rows.append(row)
     csv_path, json_path, fig_path = out / f'{kind}.csv', out / f'{kind}.json', out / f'{kind}.png'
     if kind == 'rough_terrain':
         return _finish_rough(scenario, results[0], out, csv_path, json_path, fig_path, say,
