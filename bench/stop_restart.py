@@ -23,7 +23,6 @@ import sys
 
 import numpy as np
 
-from terrasim_ros.core.commands import twist_to_wheels
 from terrasim_ros.core.engine import DEFAULT_DT, Simulator
 
 PHASES = ((4.0, 0.25), (7.0, 0.0), (10.0, 0.25))   # (t_end s, vx m/s)
@@ -37,9 +36,7 @@ def run(dt: float, raw: bool):
     z_before = None
     for t_end, vx in PHASES:
         if raw:
-            w, _ = twist_to_wheels(vx, 0.0, wheel_xy=sim._wheel_xy, rolling_radius=sim._rs,
-                                   drive=sim.model.drive, steer_xy=sim._steer_xy,
-                                   wheel_steer=sim._wheel_steer, steer_sign=sim._steer_sign)
+            w, _ = sim.wheel_commands_for_twist(vx, 0.0)
             sim.set_wheel_speeds(w)
         else:
             sim.set_body_twist(vx, 0.0)

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from terrasim_ros.core.commands import twist_to_wheels
 from terrasim_ros.core.engine import SimulationError, Simulator
 
 __all__ = ['ROVERS', 'SOILS', 'Drive', 'DriveResult', 'random_drive', 'run_drive']
@@ -101,9 +100,7 @@ def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
     try:
         for (t_end, vx, wz, raw) in drive.segments:
             if raw:
-                w, a = twist_to_wheels(vx, wz, wheel_xy=sim._wheel_xy, rolling_radius=sim._rs,
-                                       drive=sim.model.drive, steer_xy=sim._steer_xy,
-                                       wheel_steer=sim._wheel_steer, steer_sign=sim._steer_sign)
+                w, a = sim.wheel_commands_for_twist(vx, wz)
                 sim.set_wheel_speeds(w)
                 if sim.ns:
                     sim.set_steering(a)

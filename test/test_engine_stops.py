@@ -12,7 +12,7 @@ import pytest
 
 from terrasim_ros.core import step as step_module
 from terrasim_ros.core import terramechanics as tm
-from terrasim_ros.core.commands import AxisLimits, TwistLimiter, twist_to_wheels
+from terrasim_ros.core.commands import AxisLimits, TwistLimiter
 from terrasim_ros.core.engine import DEFAULT_DT, SimulationError, Simulator
 
 
@@ -24,9 +24,7 @@ def _stop_run(raw: bool):
 
     def command(vx):
         if raw:
-            w, _ = twist_to_wheels(vx, 0.0, wheel_xy=sim._wheel_xy, rolling_radius=sim._rs,
-                                   drive=sim.model.drive, steer_xy=sim._steer_xy,
-                                   wheel_steer=sim._wheel_steer, steer_sign=sim._steer_sign)
+            w, _ = sim.wheel_commands_for_twist(vx, 0.0)
             sim.set_wheel_speeds(w)
         else:
             sim.set_body_twist(vx, 0.0)

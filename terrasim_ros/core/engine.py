@@ -369,6 +369,17 @@ class Simulator:
         self._twist_mode = True
         self._apply_twist(self._limiter.value)
 
+    def wheel_commands_for_twist(self, vx: float, wz: float):
+        """``(wheel speeds (nw,) rad/s, steering angles (ns,) rad)`` that drive the body
+        twist ``(vx m/s, wz rad/s)`` at zero slip, unlimited (what
+        :meth:`set_body_twist` commands once its ramp has arrived): for raw
+        :meth:`set_wheel_speeds` / :meth:`set_steering` commands."""
+        v = _vector('wheel_commands_for_twist', [vx, wz], 2)
+        return twist_to_wheels(float(v[0]), float(v[1]), wheel_xy=self._wheel_xy,
+                               rolling_radius=self._rs, drive=self.model.drive,
+                               steer_xy=self._steer_xy, wheel_steer=self._wheel_steer,
+                               steer_sign=self._steer_sign)
+
     def set_command_limits(self, linear: AxisLimits = None, angular: AxisLimits = None) -> None:
         """Replace the body-twist limits (``commands.AxisLimits`` per axis; ``None`` keeps
         that axis's limits).  The ramp carries on from its current value."""
