@@ -69,7 +69,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from terrasim_ros.core.scenario import ScenarioError, _Ctx, _join, _kind, _StrictLoader
+from terrasim_ros.core.scenario import ScenarioError, _Ctx, _join, _kind
+from terrasim_ros.core.yamlio import load_yaml, one_line
 from terrasim_ros.paths import resolve_named
 
 __all__ = ['SweepSpecError', 'SweepSpec', 'SoilFactor', 'load_sweep', 'parse_sweep',
@@ -164,9 +165,9 @@ def load_sweep(path) -> SweepSpec:
     except (OSError, UnicodeDecodeError) as exc:
         raise SweepSpecError(str(file), '', f'cannot read: {exc}') from None
     try:
-        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+        data = load_yaml(text)
     except yaml.YAMLError as exc:
-        raise SweepSpecError(str(file), '', f'invalid YAML: {exc}') from None
+        raise SweepSpecError(str(file), '', f'invalid YAML: {one_line(exc)}') from None
     return parse_sweep(data, source=str(file), base_dir=Path(file).parent,
                        default_name=Path(file).stem, text=text)
 
