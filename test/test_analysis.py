@@ -50,7 +50,7 @@ def sim_run(tmp_path_factory):
             snap = sim.snapshot()
             t_ns = rm.to_nanoseconds(snap.time)
             w.write_message(rm.CMD_VEL, rm.twist_message(*cmd), t_ns)
-            for topic, msg in rm.snapshot_messages(snap):
+            for topic, msg in rm.snapshot_messages(snap, include_tf=False):
                 w.write_message(topic, msg, t_ns)
             state = sim.state
             states.append(state)
