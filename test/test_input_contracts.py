@@ -140,14 +140,16 @@ def test_clamped_twist_saturates_every_wheel_like_the_unclamped_one(rover):
     sim = Simulator(rover, 'toyoura_flat', 'flat')
     m = sim.model
     max_speed = np.array([w.max_speed for w in m.wheels])
-    limits = twist_limits(np.asarray(m.wheel_position_nominal)[:, :2], m.wheel_radius, max_speed)
+    limits = twist_limits(np.asarray(m.wheel_position_nominal)[:, :2], m.wheel_shearing_radius,
+                          max_speed)
     for vx, wz in ((1e308, 0.0), (-1e308, 0.0), (0.0, 1e308), (1e308, -1e308), (5.0, 50.0)):
         (cx, cz), n = clamp_twist(vx, wz, *limits)
         assert n == int(abs(vx) > limits[0]) + int(abs(wz) > limits[1])
         with warnings.catch_warnings():
             warnings.simplefilter('error')        # no overflow on the clamped values
             sim.set_body_twist(cx, cz)
-        w = sim._cmd_w                            # the commanded wheel spin rates (nw,)
+            # the wheel spin rates the twist maps to (set_body_twist ramps toward them)
+            w, _ = sim.wheel_commands_for_twist(cx, cz)
         assert np.all(np.isfinite(w))
         # every wheel beyond its limit, with the sign the unclamped twist gives
         ref = (np.sign(vx) - np.sign(wz) * np.sign(np.asarray(m.wheel_position_nominal)[:, 1])
