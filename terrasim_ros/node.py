@@ -700,7 +700,7 @@ class SimulatorNode(Node):
             else:
                 sim.set_steering(np.asarray(command.values))
         if timed_out:
-            sim.set_wheel_speeds(np.zeros(len(self._model.wheels)))
+            sim.set_body_twist(0.0, 0.0)     # cmd_vel timed out: stop through the ramp
 
     def _run(self):
         from terrasim_ros.core.engine import SimulationError

@@ -363,8 +363,8 @@ class Simulator:
         """
         v = _vector('set_body_twist', [vx, wz], 2)
         if self._twist_mode is None:
-            # from raw wheel commands (or rest): ramp from the measured body twist
-            self._limiter.reset(self._body_twist())
+            # from raw wheel commands (or rest): ramp from the twist the wheels turn at
+            self._limiter.reset(self._wheel_twist())
         self._limiter.set_target(float(v[0]), float(v[1]))
         self._twist_mode = True
         self._apply_twist(self._limiter.value)
@@ -402,6 +402,17 @@ class Simulator:
         """The limited body twist ``(vx m/s, wz rad/s)`` driving the wheels now
         (zeros under raw wheel commands)."""
         return self._limiter.value.copy() if self._twist_mode else np.zeros(2)
+
+    def _wheel_twist(self) -> np.ndarray:
+        """The body twist ``(vx m/s, wz rad/s)`` whose zero-slip wheel speeds best fit
+        the wheels' joint rates (least squares of ``r_s w_i = vx - wz y_i``): where a
+        ramp starts when body-twist commands take over, so the wheel commands do
+        not jump."""
+        w = self._state.qdot[self._wheel_red] * self._rs
+        A = np.stack([np.ones(self.nw), -self._wheel_xy[:, 1]], axis=1)
+        if self.model.drive == 'explicit_steering' or np.ptp(self._wheel_xy[:, 1]) < 1e-9:
+            return np.array([float(np.mean(w)), 0.0])
+        return np.linalg.lstsq(A, w, rcond=None)[0]
 
     def _body_twist(self) -> np.ndarray:
         """Measured body twist (forward speed in the base frame m/s, yaw rate rad/s)."""
@@ -709,6 +720,11 @@ class Simulator:
                 extra[name] = _vector(f'set_state: {name}', value, nw)
         self._state = _dyn.RoverState(**arrays)
         st = self._state
+        if self._twist_mode:
+            # a body-twist ramp continues from the twist the installed wheels turn at
+            # (and the wheel commands follow it before the motors are preset)
+            self._limiter.value, self._limiter.rate = self._wheel_twist(), np.zeros(2)
+            self._apply_twist(self._limiter.value)
         self._servos.reset(m.coupling[self._steer_full] @ st.q if self.ns else np.zeros(0))
         mo = self._motors
         tau = extra.get('wheel_torques', np.zeros(nw))
@@ -728,9 +744,6 @@ class Simulator:
         self._dir_eff = np.array(info['dir_inst'], dtype=float)
         self._slip_t, self._dir_t = self._slip_eff.copy(), self._dir_eff.copy()
         self._slip_z = np.maximum(self._slip_eff, 0.0)
-        if self._twist_mode:
-            # a ramp in progress continues from the installed state's body twist
-            self._limiter.value, self._limiter.rate = self._body_twist(), np.zeros(2)
         for _ in range(2):      # F_max and the mean normal force at this state's sinkages
             info = self._evaluate(st, update=False)[0]
             sc.f_max = np.where(sc.z_max > 0.0, np.array(info['fn_load'], dtype=float), 0.0)
