@@ -107,7 +107,9 @@ class Snapshot:
     steering_names (ns,), steering_torques (ns,) N m,
     external_force (3,) N, energy_used (J): integral of the positive motor
     power sum(max(tau w, 0)) dt since reset;
-    mobility: 'ok' | 'immobilised' | 'sliding' | 'tipped' (core/mobility.py).
+    mobility: 'ok' | 'immobilised' | 'sliding' | 'tipped' (core/mobility.py);
+    friction_anchor (nw, 2) m: static-friction displacement of each wheel's
+    contact point (contact frame; 0 = released), for :meth:`Simulator.set_state`.
     """
     time: float
     step: int
@@ -143,6 +145,7 @@ class Snapshot:
     external_force: np.ndarray
     energy_used: float
     mobility: str = 'ok'
+    friction_anchor: np.ndarray = None
 
 
 def _resolve(value, kind, load, what):
@@ -677,11 +680,11 @@ class Simulator:
             commanded_wheel_speeds=_frozen(self._cmd_w), commanded_steering=_frozen(self._cmd_s),
             steering_names=tuple(m.steering_names), steering_torques=_frozen(info['tau_s']),
             external_force=_frozen(self._f_ext), energy_used=float(self._energy),
-            mobility=self._mobility.state)
+            mobility=self._mobility.state, friction_anchor=_frozen(self._soilc.anchor))
 
     # ------------------------------------------------------------ state injection
     def set_state(self, state: _dyn.RoverState, *, plastic_sinkage=None, wheel_torques=None,
-                  slip=None, skid=None) -> None:
+                  slip=None, skid=None, friction_anchor=None) -> None:
         """Install a rover state (e.g. from telemetry) at a step boundary (issue 9).
 
         ``state``: a :class:`RoverState` (base pose, inertial twist, reduced
@@ -695,7 +698,8 @@ class Simulator:
           JointState effort; default 0 = the integrators zeroed);
         * soil memory ``z_max`` = ``plastic_sinkage`` (nw,) m (default: the
           geometric sinkage of this state, i.e. on the loading curve), ``F_max``
-          the loading-curve normal force there; static-friction anchors released;
+          the loading-curve normal force there; static-friction anchors
+          ``friction_anchor`` (nw, 2) m (``Snapshot.friction_anchor``; default: released);
         * transient slip/skid = ``slip``/``skid`` (nw,) (default: the
           instantaneous values of this state), travel direction from the motion;
         * the mean normal force from this state's contact forces.
@@ -718,6 +722,10 @@ class Simulator:
                             ('slip', slip), ('skid', skid)):
             if value is not None:
                 extra[name] = _vector(f'set_state: {name}', value, nw)
+        anchor = None
+        if friction_anchor is not None:
+            anchor = _vector('set_state: friction_anchor', np.ravel(friction_anchor), 2 * nw)
+            anchor = anchor.reshape(nw, 2)
         self._state = _dyn.RoverState(**arrays)
         st = self._state
         if self._twist_mode:
@@ -749,4 +757,6 @@ class Simulator:
             sc.f_max = np.where(sc.z_max > 0.0, np.array(info['fn_load'], dtype=float), 0.0)
             self._fn_prev = np.array(info['fn'], dtype=float)
             self._w_bar = float(self._fn_prev.sum()) / nw
+        if anchor is not None:
+            sc.anchor = anchor.copy()       # static friction as it held (Snapshot.friction_anchor)
         self._last = self._evaluate(st, update=False)[0]

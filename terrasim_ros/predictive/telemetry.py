@@ -52,6 +52,7 @@ class Telemetry:
     sinkage: Optional[np.ndarray] = None
     slip: Optional[np.ndarray] = None
     skid: Optional[np.ndarray] = None
+    friction_anchor: Optional[np.ndarray] = None   # (nw, 2) m, engine Snapshots only
 
     def validated(self) -> 'Telemetry':
         """A copy with every field checked (raises :class:`TelemetryError`)."""
@@ -70,7 +71,9 @@ class Telemetry:
                          _finite('angular_velocity', self.angular_velocity, 3),
                          tuple(str(s) for s in self.joint_names),
                          _finite('joint_positions', self.joint_positions, n),
-                         _finite('joint_velocities', self.joint_velocities, n), eff, **opt)
+                         _finite('joint_velocities', self.joint_velocities, n), eff, **opt,
+                         friction_anchor=None if self.friction_anchor is None else
+                         _finite('friction_anchor', np.ravel(self.friction_anchor)).reshape(-1, 2))
 
     @classmethod
     def from_snapshot(cls, snap, *, with_wheels: bool = True) -> 'Telemetry':
@@ -82,7 +85,9 @@ class Telemetry:
                    np.array(snap.joint_velocities), np.array(snap.joint_efforts),
                    np.array(snap.sinkage) if with_wheels else None,
                    np.array(snap.slip) if with_wheels else None,
-                   np.array(snap.skid) if with_wheels else None)
+                   np.array(snap.skid) if with_wheels else None,
+                   np.array(snap.friction_anchor) if with_wheels and
+                   getattr(snap, 'friction_anchor', None) is not None else None)
 
     @property
     def yaw(self) -> float:
@@ -130,4 +135,6 @@ def state_from_telemetry(model, tel: Telemetry):
                 raise TelemetryError(f'telemetry {key}: expected {nw} values (one per wheel), '
                                      f'got {v.shape[0]}')
             extras[name] = v
+    if tel.friction_anchor is not None and np.shape(tel.friction_anchor) == (nw, 2):
+        extras['friction_anchor'] = tel.friction_anchor
     return st, extras
