@@ -174,10 +174,12 @@ def reference_slip(model, soil, normal_forces, demand: float, *, gravity: float)
                                      gravity=gravity, **g)
             out += float(f.drawbar_pull[0])
         return out - demand
-    try:
-        return float(brentq(total, -0.3, 0.9, xtol=1e-7))
-    except ValueError:
-        return float('nan')
+    for hi in (0.9, 0.8, 0.7, 0.6, 0.5):     # the model's sinkage may have no solution near s = 1
+        try:
+            return float(brentq(total, -0.3, hi, xtol=1e-7))
+        except ValueError:
+            continue
+    return float('nan')
 
 
 # ----------------------------------------------------------------------------- tables
