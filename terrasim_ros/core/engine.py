@@ -412,16 +412,10 @@ class Simulator:
         ramp starts when body-twist commands take over, so the wheel commands do
         not jump."""
         w = self._state.qdot[self._wheel_red] * self._rs
-        A = np.stack([np.ones(self.nw), -self._wheel_xy[:, 1]], axis=1)
         if self.model.drive == 'explicit_steering' or np.ptp(self._wheel_xy[:, 1]) < 1e-9:
             return np.array([float(np.mean(w)), 0.0])
+        A = np.stack([np.ones(self.nw), -self._wheel_xy[:, 1]], axis=1)
         return np.linalg.lstsq(A, w, rcond=None)[0]
-
-    def _body_twist(self) -> np.ndarray:
-        """Measured body twist (forward speed in the base frame m/s, yaw rate rad/s)."""
-        st = self._state
-        R = quat_to_matrix(st.base_quaternion)
-        return np.array([float(R[:, 0] @ st.base_linear_velocity), float(st.base_angular_velocity[2])])
 
     def _apply_twist(self, tw) -> None:
         # steered wheels point for the ramp's target (held through a stop), and
