@@ -37,13 +37,24 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
-import numpy as np
+import os
+
+for _v in ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS'):
+    os.environ.setdefault(_v, '1')      # small SVDs: threads only contend on a shared machine
+
+import numpy as np  # noqa: E402
 
 SOILS = ('toyoura_flat', 'dry_sand_lll', 'lunar_regolith')
 FIT = ['K_s', 'n0', 'n1', 'c', 'phi', 'k']
 KEYS = ['K_s', 'n0', 'n1', 'cohesion', 'friction_angle_deg', 'k']
-DURATION = 6.0
-SETTLE = 3.0
+#: drawbar loads (N, backward force on the body; negative = towed forward, the
+#: low- and negative-slip end of a drawbar pull-slip curve) and slopes (deg)
+FORCES = (-30.0, -15.0, 0.0, 15.0, 30.0, 50.0)
+SLOPES = (5, 10)
+#: sinkage noise of one sample (m), given to identify (errors in variables)
+SIGMA_Z = 1e-3
+DURATION = 12.0
+SETTLE = 6.0
 RATE = 20.0
 COUNTS = 4096
 FIELDS = ('time', 'base_position', 'base_quaternion', 'base_linear_velocity',
@@ -129,7 +140,8 @@ def rel_err(est, true):
 
 
 def main():
-    from terrasim_ros.analysis.identify import Points, WheelGeometry, identify, points_from_bag
+    from terrasim_ros.analysis.identify import (Points, WheelGeometry, identify,
+                                                points_from_bag, predict)
     from terrasim_ros.analysis.replay import replay_bag
     from terrasim_ros.core.rover import load_rover
     from terrasim_ros.core.soil import load_soil
@@ -150,39 +162,61 @@ def main():
             start = moved_start(name, tmp)
             sets = {'drawbar pull': [], 'slope': []}
             flat = terrain_from_spec('flat')
-            for f in (0.0, 25.0, 50.0):
+            for f in FORCES:
                 b = record(tmp / f'{name}_dp{int(f)}', rover, soil, flat, force=f, rng=rng)
-                sets['drawbar pull'].append(b)
-            for deg in (5, 10):
+                sets['drawbar pull'].append((b, 'flat'))
+            for deg in SLOPES:
                 b = record(tmp / f'{name}_slope{deg}', rover, soil,
                            terrain_from_spec(f'slope:{deg}'), rng=rng)
                 sets['slope'].append((b, f'slope:{deg}'))
-            pts = {'drawbar pull': Points.concat([_steady(points_from_bag, b, 'flat')
-                                                  for b in sets['drawbar pull']]),
-                   'slope': Points.concat([_steady(points_from_bag, b, t)
-                                           for b, t in sets['slope']])}
-            pts['both'] = Points.concat([pts['drawbar pull'], pts['slope']])
+            parts = {lab: [p for p in (_steady(points_from_bag, b, t) for b, t in runs)
+                           if p is not None] for lab, runs in sets.items()}
+            parts['both'] = parts['drawbar pull'] + parts['slope']
+            pts = {lab: Points.concat(ps) for lab, ps in parts.items() if ps}
+            empty = Points.concat(parts['both'][:1]).subset(np.zeros(0, dtype=bool))
+            pts = {lab: pts.get(lab, empty) for lab in parts}
             row = {}
             for label, p in pts.items():
-                res = identify(p, geom, start, FIT)
-                row[label] = res
+                if len(p) > len(FIT):
+                    row[label] = identify(p, geom, start, FIT, sigma_sinkage=SIGMA_Z)
             results[name] = (row, truth, start)
             both = row['both']
             print(f'\n{name}: {len(pts["both"])} steady points '
-                  f'({len(pts["drawbar pull"])} drawbar pull, {len(pts["slope"])} slope)')
+                  f'({len(pts["drawbar pull"])} drawbar pull, {len(pts["slope"])} slope; '
+                  f'slip {np.min(pts["both"].slip):.3f} to {np.max(pts["both"].slip):.3f}, '
+                  f'sinkage {1e3 * np.min(pts["both"].sinkage):.1f} to '
+                  f'{1e3 * np.max(pts["both"].sinkage):.1f} mm)')
             print(f'  {"parameter":20s} {"truth":>11s} {"start":>11s} {"identified":>11s} '
-                  f'{"std err":>9s} {"rel err":>8s} determined')
+                  f'{"std err":>9s} {"rel se":>7s} {"rel err":>8s} {"written":>11s} determined')
             for key in KEYS:
-                est = both.values[key]
                 det = key in both.fitted
-                e = rel_err(est, truth[key])
+                est = both.values[key]
+                wr = both.written.get(key, both.initial[key])
+                e = rel_err(est, truth[key]) if det else rel_err(wr, truth[key])
                 if det:
                     max_err = max(max_err, e)
                     n_identified += 1
                 se = both.se[key]
-                print(f'  {key:20s} {truth[key]:11.5g} {both.initial[key]:11.5g} {est:11.5g} '
-                      f'{"-" if se is None else format(se, ".3g"):>9s} {e:8.3f} '
-                      f'{"yes" if det else "no"}')
+                print(f'  {key:20s} {truth[key]:11.5g} {both.initial[key]:11.5g} '
+                      f'{format(est, "11.5g") if det else "-":>11s} '
+                      f'{"-" if se is None else format(se, ".3g"):>9s} '
+                      f'{both.rel_se[key]:7.3g} {e:8.3f} {wr:11.5g} {"yes" if det else "no"}')
+            for note in both.notes:
+                print(f'  note: {note}')
+            # held out: fitted on the drawbar-pull set, predicting the slope set
+            # (RMS at the measured sinkage; the truth soil gives the noise floor)
+            if len(pts['slope']) and 'drawbar pull' in row:
+                held = {lab: predict(pts['slope'], geom, s_) for lab, s_ in
+                        (('fit', row['drawbar pull'].soil), ('truth', soil), ('start', start))}
+                msg = []
+                for q in ('F_DP', 'M_R'):
+                    unit = 'N m' if q == 'M_R' else 'N'
+                    vals = {lab: float(np.sqrt(np.mean((getattr(pts['slope'], q) - v[q]) ** 2)))
+                            for lab, v in held.items()}
+                    msg.append(f'{q} {vals["fit"]:.3g} {unit} (truth {vals["truth"]:.3g}, '
+                               f'start {vals["start"]:.3g})')
+                print('  held out (drawbar-pull fit predicting the slope set, RMS): '
+                      + '; '.join(msg))
             table.append((name, {lab: set(r.fitted) for lab, r in row.items()}))
         print('\nidentifiability (parameters each experiment set determines; '
               '- = not determined)')
@@ -232,14 +266,14 @@ def main():
 
 
 def _steady(fn, bag, terrain):
-    """Steady points after SETTLE s (the windows of points_from_bag start at t = 0)."""
+    """Steady points after SETTLE s (the windows of points_from_bag start at t = 0);
+    None (reported) for a run without any (e.g. a rover sliding back)."""
     from terrasim_ros.analysis.identify import IdentifyError
     try:
-        p = fn(bag, terrain=terrain, t_min=SETTLE)
+        return fn(bag, terrain=terrain, t_min=SETTLE)
     except IdentifyError as exc:
         print(f'  {bag.name}: {exc}', file=sys.stderr)
-        raise
-    return p
+        return None
 
 
 if __name__ == '__main__':

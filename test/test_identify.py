@@ -110,3 +110,92 @@ def test_bad_csv_names_the_file_row_and_column(tmp_path):
     p.write_text('slip,sinkage,F_N,F_DP\n0.1,0.01,50,3\n0.2,abc,50,4\n')
     with pytest.raises(IdentifyError, match='row 3: column sinkage'):
         load_csv(p)
+
+
+def _noisy_bed(soil, geometry, seed, count=20):
+    """The model's own steady points (as _bed) as 1 s means of `count` samples
+    with the bench's sensor noise: forces 1 N, moment 0.05 N m, sinkage 1 mm per
+    sample (so sqrt(count) less per point)."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for load in (50.0, 75.0, 100.0):
+        for s in np.linspace(-0.2, 0.6, 9):
+            rows.append((s, tm.steady_state_sinkage(load=load, slip=float(s), soil=soil,
+                                                    **geometry.kwargs())))
+    a = np.array(rows)
+    n = len(a)
+    pts = Points(slip=a[:, 0], sinkage=a[:, 1], F_N=np.zeros(n), F_DP=np.zeros(n),
+                 M_R=np.zeros(n), skid=np.zeros(n), F_S=np.full(n, np.nan),
+                 W_bar=np.full(n, 75.0), count=np.full(n, float(count)))
+    pr = predict(pts, geometry, soil)
+    k = 1.0 / math.sqrt(count)
+    pts.F_N = pr['F_N'] + rng.normal(0.0, k, n)
+    pts.F_DP = pr['F_DP'] + rng.normal(0.0, k, n)
+    pts.M_R = pr['M_R'] + rng.normal(0.0, 0.05 * k, n)
+    pts.sinkage = pts.sinkage + rng.normal(0.0, 1e-3 * k, n)
+    return pts
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_what_is_reported_determined_is_within_ten_percent_at_bench_noise(tmp_path, seed):
+    """The honesty of the verdict: at the bench's noise (1 mm sinkage on 4-8 mm,
+    where K_s and n0 trade off), every parameter reported determined is within
+    10 % of the truth (the ones that are not are not reported), and the soil
+    keeps the start values of the others when the data are consistent with them."""
+    g = _geometry()
+    truth = load_soil(TRUTH)
+    want = {'K_s': truth.k_phi, 'n0': truth.n0, 'n1': truth.n1, 'cohesion': truth.cohesion,
+            'friction_angle_deg': math.degrees(truth.friction_angle), 'k': truth.k}
+    pts = _noisy_bed(truth, g, seed)
+    start = _start_soil(tmp_path)
+    res = identify(pts, g, start, FIT, sigma_sinkage=1e-3)
+    assert res.fitted, res.notes
+    for name in res.fitted:
+        assert res.values[name] == pytest.approx(want[name], rel=0.10), (name, res.notes)
+        assert res.se[name] <= 0.05 * abs(res.values[name]) * 1.0001
+    for name in res.undetermined:
+        assert res.rel_se[name] > 0.05 or name in ' '.join(res.notes)
+        assert res.values[name] == res.initial[name]
+    assert set(res.fitted) | set(res.undetermined) == set(res.names)
+
+
+
+def test_bag_points_of_a_wheel_travelling_backward_are_in_its_travel_frame(tmp_path):
+    """A rover reversing against a load: the windows' wrenches are mirrored into
+    the wheels' travel frame, where the forward model predicts them (the raw
+    body-frame drawbar pull has the opposite sign)."""
+    pytest.importorskip('rosbags.rosbag2')
+    from terrasim_ros import ros_messages as rm
+    from terrasim_ros.analysis.analyze import analyze_bag
+    from terrasim_ros.analysis.identify import points_from_bag
+    from terrasim_ros.core.engine import Simulator
+    from terrasim_ros.core.terrain import terrain_from_spec
+    from terrasim_ros.rosbag import BagWriter
+    rover = load_rover('el_dorado_ii')
+    soil = load_soil(TRUTH)
+    sim = Simulator(rover, soil, terrain_from_spec('flat'))
+    sim.reset(0.0, 0.0, 0.0)
+    sim.set_wheel_speeds(np.full(rover.nw, -1.0))
+    sim.set_external_force(np.array([30.0, 0.0, 0.0]))     # resists the reversing rover
+    bag = tmp_path / 'reverse'
+    with BagWriter(bag) as w:
+        rm.add_topics(w, [s for s in rm.topic_table(rover.wheel_names, include_tf=False)
+                          if s.name != rm.DIAGNOSTICS])
+        w.write_message(rm.ROBOT_DESCRIPTION, rm.string_message(rover.urdf_xml), 0)
+        for _ in range(int(6.0 * 20) + 1):
+            snap = sim.snapshot()
+            for topic, msg in rm.snapshot_messages(snap, include_tf=False):
+                w.write_message(topic, msg, rm.to_nanoseconds(snap.time))
+            sim.step(10)
+    series = analyze_bag(bag, terrain='flat', progress=False).series
+    late = series['t'] >= 3.0
+    for wname in rover.wheel_names:
+        assert np.all(series[f'dir_{wname}'][late] == -1.0)
+    raw_fdp = np.mean([series[f'fdp_{wn}'][late].mean() for wn in rover.wheel_names])
+    pts = points_from_bag(bag, terrain='flat', t_min=3.0)
+    assert len(pts) >= 8
+    assert raw_fdp < -2.0 and np.all(pts.F_DP > 2.0) and np.all(pts.slip > 0.0)
+    pr = predict(pts, _geometry(), soil)
+    np.testing.assert_allclose(pts.F_DP, pr['F_DP'], atol=0.3)
+    np.testing.assert_allclose(pts.M_R, pr['M_R'], atol=0.03)
+    np.testing.assert_allclose(pts.F_N, pr['F_N'], atol=1.0)

@@ -10,19 +10,33 @@ ignored) or from bags (:func:`points_from_bag`: 1 s windows in which a driven
 wheel's slip is steady, averaged).
 
 Model: ``terramechanics.wheel_soil_forces(sinkage=z, slip=s, skid=beta, <wheel
-geometry>, soil)`` predicts F_N, F_DP, M_R, F_S at the recorded sinkage and
-slip.  Residuals are weighted by the sensor noise (``sigma``: 1 N for forces,
-0.05 N m for moments by default).  Fit: ``scipy.optimize.least_squares``
-(trust-region reflective, bounds), positive scale parameters (K_s, k, k_y) in
-log space.  Standard errors ``sqrt(diag(s^2 (J^T J)^-1))`` with ``s^2 =
-RSS / (m - p)``, correlation matrix from the same covariance.
+geometry>, soil, sinkage_slip=max(s, 0))`` predicts F_N, F_DP, M_R, F_S at the
+recorded sinkage and slip (the engine's steady state: braking does not
+excavate).  Residuals are weighted by the noise of each point: the sensor
+noise of one sample (``sigma_force`` 1 N, ``sigma_moment`` 0.05 N m) over
+sqrt(samples averaged).  With ``sigma_sinkage`` > 0 the measured sinkage is
+noisy too (errors in variables): each point's true sinkage is a parameter
+with the residual ``(z_measured - z) / sigma_z``, so sinkage noise does not
+bias the exponent (regression dilution, which put K_s 20-30 % low at 1 mm).
+Fit: ``scipy.optimize.least_squares`` (trust-region reflective, bounds),
+positive scale parameters (K_s, k, k_y) in log space, six starts.  Standard
+errors ``sqrt(diag(s^2 (J^T J)^-1))`` (SVD of the Jacobian, no truncation;
+the block of the named parameters, i.e. marginal over the latent sinkages)
+with ``s^2 = RSS / dof``; correlation from the same covariance.
 
-Which parameters the data determine: after a fit, a parameter whose relative
-standard error exceeds ``max_rel_se`` (default 0.25) or whose Jacobian
-column is (numerically) dependent on the others is *not determined*; the
-worst one is fixed at its starting value and the fit repeated until every
-fitted parameter is determined.  :class:`Identification` lists both sets;
-the soil written keeps the starting values of the undetermined ones.
+Which parameters the data determine: from the fit with *every* named
+parameter free, a parameter is determined if its standard error is at most
+``max_rel_se`` (default 0.05, so that the +-2 SE interval lies within +-10 %)
+of its value (of its start value if it may be 0 and was fitted to ~0) and it
+is not on a bound.  A null direction of the Jacobian (K_s traded against n0)
+gives every parameter along it a large standard error, so none of them is
+reported; holding one at a wrong value and quoting the others' conditional
+errors (which made K_s compensate n0 by a factor of 10 on dry sand) is not
+done.  The soil written: the undetermined parameters at their start values
+and the others refitted if the data are consistent with those values (cost
+rise within the chi-square 95 % bound); otherwise every value from the full
+fit (the data exclude the start values without pinning them), flagged.
+Judge a fit also by its predictions on held-out points.
 
 Names: soil-file keys (``K_s n0 n1 cohesion friction_angle_deg k k_y c_P1 c_P2
 c_P3 c_M``) and the short forms ``c`` (cohesion) and ``phi`` (friction angle,
@@ -62,9 +76,16 @@ class IdentifyError(ValueError):
     """Bad identification input (names the file, column or parameter)."""
 
 
+_FIELDS = ('slip', 'sinkage', 'F_N', 'F_DP', 'M_R', 'skid', 'F_S', 'W_bar', 'count')
+
+
 @dataclass
 class Points:
-    """Steady wheel data, arrays (m,) (NaN = not measured); ``source`` text."""
+    """Steady wheel data, arrays (m,) (NaN = not measured); ``source`` text.
+
+    ``count`` (m,): samples averaged into each point (a bag window's length;
+    CSV rows: 1); a point's noise is the sensor noise / sqrt(count).  None = 1.
+    """
 
     slip: np.ndarray
     sinkage: np.ndarray
@@ -74,20 +95,23 @@ class Points:
     skid: np.ndarray
     F_S: np.ndarray
     W_bar: np.ndarray
+    count: np.ndarray = None
     source: str = ''
+
+    def __post_init__(self):
+        if self.count is None:
+            self.count = np.ones(len(self.slip))
+        self.count = np.asarray(self.count, dtype=float)
 
     def __len__(self):
         return len(self.slip)
 
     def subset(self, mask) -> 'Points':
-        return Points(*(getattr(self, f)[mask] for f in
-                        ('slip', 'sinkage', 'F_N', 'F_DP', 'M_R', 'skid', 'F_S', 'W_bar')),
-                      source=self.source)
+        return Points(*(getattr(self, f)[mask] for f in _FIELDS), source=self.source)
 
     @staticmethod
     def concat(items) -> 'Points':
-        f = ('slip', 'sinkage', 'F_N', 'F_DP', 'M_R', 'skid', 'F_S', 'W_bar')
-        return Points(*(np.concatenate([getattr(p, k) for p in items]) for k in f),
+        return Points(*(np.concatenate([getattr(p, k) for p in items]) for k in _FIELDS),
                       source='; '.join(p.source for p in items))
 
 
@@ -168,20 +192,28 @@ def load_csv(path) -> Points:
 
 
 def points_from_bag(bag, *, rover=None, topic_map=None, terrain=None, window=1.0,
-                    max_slip_std=0.02, t_min=0.0) -> Points:
+                    max_slip_std=0.02, max_sinkage_drift=1e-3, t_min=0.0) -> Points:
     """Steady points from a bag: per wheel, the means over ``window``-s windows
     (from ``t_min`` s after the first sample) in which the wheel is in contact,
-    driven, and its slip's std <= max_slip_std."""
+    driven, travels one way, its slip is not saturated (|s| < 0.999: a wheel
+    spinning against its travel has a slip ratio beyond -1, which
+    ``wheel_motion`` clips), its slip's std <= ``max_slip_std`` and its
+    sinkage changed by at most ``max_sinkage_drift`` m from the window's first
+    half to its second (the means of the halves; a wheel still digging in or
+    climbing out of its rut is not steady).  A wheel travelling backward
+    (``terramechanics.wheel_motion`` direction -1) has its F_DP, M_R and F_S
+    mirrored into its travel frame (the model's mirror symmetry), so every
+    point is a forward-travel point.  ``count`` = samples in the window."""
     from terrasim_ros.analysis.analyze import analyze_bag
     res = analyze_bag(bag, topic_map=topic_map, rover=rover, terrain=terrain, progress=False)
     s = res.series
     t = s['t']
     edges = np.arange(t[0] + t_min, t[-1] + window, window)
     fn_all = np.stack([s[f'fn_{w}'] for w in res.wheel_names], axis=1)
-    out = {c: [] for c in ('slip', 'sinkage', 'F_N', 'F_DP', 'M_R', 'skid', 'F_S', 'W_bar')}
+    out = {c: [] for c in _FIELDS}
     for a, b in zip(edges[:-1], edges[1:]):
         m = (t >= a) & (t < b)
-        if m.sum() < 3:
+        if m.sum() < 4:
             continue
         wbar = float(np.nanmean(fn_all[m]))
         for w in res.wheel_names:
@@ -189,20 +221,25 @@ def points_from_bag(bag, *, rover=None, topic_map=None, terrain=None, window=1.0
             fn = s[f'fn_{w}'][m]
             z = s[f'sinkage_{w}'][m]
             omega = s[f'omega_{w}'][m]
+            d = s[f'dir_{w}'][m] if f'dir_{w}' in s else np.ones(len(sl))
+            half = len(z) // 2
             if not (np.all(np.isfinite(fn)) and np.all(fn > 0) and np.all(np.isfinite(z))
-                    and np.all(np.abs(omega) > 0.05) and np.std(sl) <= max_slip_std):
+                    and np.all(np.abs(omega) > 0.05) and np.std(sl) <= max_slip_std
+                    and np.all(d == d[0]) and np.all(np.abs(sl) < 0.999)
+                    and abs(np.mean(z[half:]) - np.mean(z[:half])) <= max_sinkage_drift):
                 continue
             out['slip'].append(np.mean(sl))
             out['sinkage'].append(np.mean(z))
             out['F_N'].append(np.mean(fn))
-            out['F_DP'].append(np.mean(s[f'fdp_{w}'][m]))
-            out['M_R'].append(np.mean(s[f'mr_{w}'][m]))
+            out['F_DP'].append(d[0] * np.mean(s[f'fdp_{w}'][m]))
+            out['M_R'].append(d[0] * np.mean(s[f'mr_{w}'][m]))
             out['skid'].append(np.mean(s[f'skid_{w}'][m]))
-            out['F_S'].append(np.mean(s[f'fs_{w}'][m]))
+            out['F_S'].append(d[0] * np.mean(s[f'fs_{w}'][m]))
             out['W_bar'].append(wbar)
+            out['count'].append(float(m.sum()))
     if not out['slip']:
         raise IdentifyError(f'bag {bag}: no steady window (driven wheel in contact with a '
-                            f'steady slip for {window} s)')
+                            f'steady slip and sinkage for {window} s)')
     return Points(**{k: np.array(v) for k, v in out.items()}, source=f'bag {bag}')
 
 
@@ -232,10 +269,14 @@ def _with(base: dict, names, values) -> Soil:
 
 
 def predict(points: Points, geometry: WheelGeometry, soil: Soil) -> dict:
-    """Model F_N, F_DP, M_R, F_S (arrays (m,)) at the points' sinkage, slip, skid."""
+    """Model F_N, F_DP, M_R, F_S (arrays (m,)) at the points' sinkage, slip, skid,
+    forward travel, with the engine's steady slip-sinkage: the sinkage exponent
+    ``N = n0 + n1 max(s, 0)`` (braking does not excavate, docs/engine.md; the
+    paper's ``n1 |s|`` differs only for s < 0)."""
     m = len(points)
+    slip = np.ascontiguousarray(points.slip, dtype=float)
     f = _tm.wheel_soil_forces(sinkage=np.ascontiguousarray(points.sinkage, dtype=float),
-                              slip=np.ascontiguousarray(points.slip, dtype=float),
+                              slip=slip, sinkage_slip=np.maximum(slip, 0.0),
                               skid=np.ascontiguousarray(points.skid, dtype=float),
                               soil=soil, mean_normal_force=np.ascontiguousarray(points.W_bar),
                               direction=np.ones(m), **geometry.kwargs())
@@ -248,7 +289,9 @@ class Identification:
     """Result.  ``values``/``initial``/``se`` dict name -> value (SI, phi in deg;
     se None for parameters not fitted); ``fitted`` (determined, fitted) and
     ``undetermined`` (kept at the start value) name lists; ``corr`` (p, p)
-    correlation of ``fitted``; ``soil`` the identified Soil; ``rms`` per
+    correlation of ``fitted`` and ``corr_all`` that of every name in ``names``
+    (the fit with all of them free); ``rel_se`` name -> relative standard
+    error in that fit; ``soil`` the identified Soil; ``rms`` per
     quantity (N, N m); ``residuals`` dict quantity -> (m,) (measured - model);
     ``notes`` text lines."""
 
@@ -265,6 +308,10 @@ class Identification:
     geometry: WheelGeometry
     cost: float
     notes: list = field(default_factory=list)
+    names: list = field(default_factory=list)
+    corr_all: np.ndarray = None
+    written: dict = field(default_factory=dict)
+    rel_se: dict = field(default_factory=dict)
 
 
 def _resolve_names(fit):
@@ -281,7 +328,12 @@ def _resolve_names(fit):
     return names
 
 
-def _fit(points, geometry, base, names, sigma, quantities, starts=6):
+def _fit(points, geometry, base, names, sigma, quantities, starts=6, sigma_sinkage=0.0):
+    """One multi-start fit of ``names`` (the others at ``base``).  Returns
+    ``(sol, nat, se, corr, sinkage)``: natural values (p,), standard errors (p,)
+    and correlation (p, p) marginal over the latent sinkages (errors in
+    variables, when ``sigma_sinkage`` > 0), fitted sinkages (m,)."""
+    from scipy.optimize import least_squares
     x0, lo, hi = [], [], []
     for n in names:
         v = float(base[n]) if n in base else float('nan')
@@ -297,79 +349,126 @@ def _fit(points, geometry, base, names, sigma, quantities, starts=6):
             x0.append(v)
             lo.append(b0)
             hi.append(b1)
-    x0 = np.clip(np.array(x0), np.array(lo) + 1e-12, np.array(hi) - 1e-12)
+    p = len(names)
+    m = len(points)
+    eiv = sigma_sinkage > 0
+    z_meas = np.asarray(points.sinkage, dtype=float)
+    w = np.sqrt(points.count)
+    z_hi = geometry.radius * (1.0 - math.cos(_tm.DEFAULT_MAX_ENTRY_ANGLE))
+    if eiv:
+        x0 += list(np.clip(z_meas, 1e-6, z_hi))
+        lo += [1e-7] * m
+        hi += [z_hi] * m
+    lo_a, hi_a = np.array(lo), np.array(hi)
+    x0 = np.clip(np.array(x0), lo_a + 1e-12, hi_a - 1e-12)
+    sz = sigma_sinkage / w if eiv else None
 
     def natural(x):
-        return [math.exp(v) if n in _LOG else v for n, v in zip(names, x)]
+        return [math.exp(v) if n in _LOG else v for n, v in zip(names, x[:p])]
     meas = {q: getattr(points, q) for q in quantities}
+    fin = {q: np.isfinite(meas[q]) for q in quantities}
+    sig = {q: sigma[q] / w for q in quantities}
+    n_res = sum(int(f.sum()) for f in fin.values()) + (m if eiv else 0)
+    rows_of = np.concatenate([np.nonzero(fin[q])[0] for q in quantities])
 
     def resid(x):
         try:
             soil = _with(base, names, natural(x))
         except ValueError:
-            return np.full(sum(int(np.isfinite(meas[q]).sum()) for q in quantities), 1e6)
-        pr = predict(points, geometry, soil)
-        parts = [((meas[q] - pr[q]) / sigma[q])[np.isfinite(meas[q])] for q in quantities]
+            return np.full(n_res, 1e6)
+        z = x[p:] if eiv else z_meas
+        pr = predict(Points(**{**points.__dict__, 'sinkage': z}), geometry, soil)
+        parts = [((meas[q] - pr[q]) / sig[q])[fin[q]] for q in quantities]
+        if eiv:
+            parts.append((z_meas - z) / sz)
         return np.concatenate(parts)
-    from scipy.optimize import least_squares
-    lo_a, hi_a = np.array(lo), np.array(hi)
+
+    def jac(x, r0=None):
+        """Forward differences: one evaluation per parameter, one for all the
+        latent sinkages (each residual depends on its own point's only)."""
+        r0 = resid(x) if r0 is None else r0
+        J = np.zeros((n_res, len(x)))
+        for i in range(p):
+            h = 1e-6 * max(1.0, abs(x[i]))
+            h = -h if x[i] + h > hi_a[i] else h
+            xp = x.copy()
+            xp[i] += h
+            J[:, i] = (resid(xp) - r0) / h
+        if eiv:
+            z = x[p:]
+            h = 1e-6 * np.maximum(z, 1e-4)
+            h = np.where(z + h > z_hi, -h, h)
+            d = (resid(np.concatenate([x[:p], z + h])) - r0)
+            k = len(rows_of)
+            J[np.arange(k), p + rows_of] = d[:k] / h[rows_of]
+            J[k + np.arange(m), p + np.arange(m)] = d[k:] / h
+        return J
     # multi-start: the start soil, then seeded points around it (the K_s-n0
     # valley has poor local minima); the lowest cost wins
     rng = np.random.default_rng(12345)
     sol = None
     for j in range(starts):
-        if j == 0:
-            xs = x0
-        else:
-            span = np.where([n in _LOG for n in names], math.log(10.0), 0.25 * (hi_a - lo_a))
-            xs = np.clip(x0 + rng.uniform(-1, 1, len(x0)) * span, lo_a + 1e-9, hi_a - 1e-9)
-        cand = least_squares(resid, xs, bounds=(lo, hi), method='trf', x_scale='jac',
-                             diff_step=1e-6, max_nfev=300)
+        xs = x0.copy()
+        if j > 0:
+            span = np.where([n in _LOG for n in names], math.log(10.0),
+                            0.25 * (hi_a[:p] - lo_a[:p]))
+            xs[:p] = np.clip(x0[:p] + rng.uniform(-1, 1, p) * span, lo_a[:p] + 1e-9,
+                             hi_a[:p] - 1e-9)
+        cand = least_squares(resid, xs, jac=jac, bounds=(lo_a, hi_a), method='trf',
+                             x_scale='jac', max_nfev=200)
         if sol is None or cand.cost < sol.cost:
             sol = cand
     nat = np.array(natural(sol.x))
-    # Jacobian in natural units by central differences at the solution (the one
-    # least_squares returns is scaled to zero on active bounds)
     r0 = resid(sol.x)
-    m, p = len(r0), len(names)
-    Jn = np.empty((m, p))
-    nat_lo = np.array(natural(lo))
-    nat_hi = np.array(natural(hi))
-
-    def resid_nat(v):
-        return resid([math.log(x) if n in _LOG else x for n, x in zip(names, v)])
-    for i in range(p):
-        h = 1e-5 * max(abs(nat[i]), 1e-3 * (abs(nat_hi[i] - nat_lo[i]) or 1.0))
-        up = nat.copy()
-        dn = nat.copy()
-        up[i] = min(nat[i] + h, nat_hi[i])
-        dn[i] = max(nat[i] - h, nat_lo[i])
-        Jn[:, i] = (resid_nat(up) - resid_nat(dn)) / (up[i] - dn[i])
-    dof = max(m - p, 1)
-    s2 = float(np.sum(r0 ** 2) / dof)
-    # relative scale: the larger of the value and the start value (a parameter
+    J = jac(sol.x, r0)
+    # theta columns to natural units (d/d log v = v d/dv), then relative:
+    # scaled by the larger of the value and the start value (a parameter
     # fitted to ~0, e.g. a negligible cohesion, is judged against its start)
-    scale = np.maximum(np.abs(nat), np.abs(np.array(natural(x0))))
+    x_nat0 = np.array(natural(x0))
+    scale = np.maximum(np.abs(nat), np.abs(x_nat0))
     scale = np.where(scale > 0, scale, 1.0)
-    Js = Jn * scale
-    # covariance of the relative parameters p_i / |p_i| through the SVD of the
-    # scaled Jacobian: no truncation, a null direction gives a huge variance
-    _, sv, Vt = np.linalg.svd(Js, full_matrices=False)
+    for i, n in enumerate(names):
+        J[:, i] *= (scale[i] / nat[i]) if n in _LOG else scale[i]
+    if eiv:
+        J[:, p:] *= sz          # latent sinkages in units of their own noise
+    dof = max(n_res - len(sol.x), 1)
+    s2 = float(np.sum(r0 ** 2) / dof)
+    # covariance through the SVD of the scaled Jacobian: no truncation, a null
+    # direction gives a huge variance to the parameters along it; the theta
+    # block of the full inverse is the covariance marginal over the sinkages
+    _, sv, Vt = np.linalg.svd(J, full_matrices=False)
     with np.errstate(over='ignore', divide='ignore'):
         inv2 = np.minimum(1.0 / np.maximum(sv, 1e-150) ** 2, 1e300)
-    cov_rel = s2 * (Vt.T * inv2) @ Vt
+    Vp = Vt[:, :p]
+    cov_rel = s2 * (Vp.T * inv2) @ Vp
     d = np.sqrt(np.maximum(np.diag(cov_rel), 0.0))
     se = d * scale
     with np.errstate(invalid='ignore', divide='ignore'):
         corr = np.clip(cov_rel / np.outer(d, d), -1.0, 1.0)
-    cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else math.inf
-    return sol, nat, se, corr, cond
+    sinkage = np.array(sol.x[p:]) if eiv else z_meas.copy()
+    return sol, nat, se, corr, sinkage
+
+
+def _dof(points, quantities):
+    return sum(int(np.isfinite(getattr(points, q)).sum()) for q in quantities)
+
+
+def _resid_at(points, geometry, soil, sigma, quantities):
+    pr = predict(points, geometry, soil)
+    w = np.sqrt(points.count)
+    return np.concatenate([((getattr(points, q) - pr[q]) * w / sigma[q])
+                           [np.isfinite(getattr(points, q))] for q in quantities])
 
 
 def identify(points: Points, geometry: WheelGeometry, soil_init: Soil, fit, *,
              sigma_force: float = 1.0, sigma_moment: float = 0.05,
-             max_rel_se: float = 0.25, starts: int = 6) -> Identification:
-    """Bounded least squares of ``fit`` parameters (see the module docstring)."""
+             sigma_sinkage: float = 0.0, max_rel_se: float = 0.05,
+             starts: int = 6) -> Identification:
+    """Bounded least squares of ``fit`` parameters and the verdict on which the
+    data determine (see the module docstring).  ``sigma_*`` are the noise of
+    one sample (N, N m, m); a point averages ``points.count`` samples.
+    ``sigma_sinkage`` > 0 treats the measured sinkage as noisy (errors in
+    variables); 0 takes it as exact."""
     names = _resolve_names(fit)
     notes = []
     # the model clamps the entry angle at 60 deg: deeper points carry no
@@ -383,50 +482,86 @@ def identify(points: Points, geometry: WheelGeometry, soil_init: Soil, fit, *,
     if len(points) < len(names) + 1:
         raise IdentifyError(f'{len(points)} data points cannot determine {len(names)} '
                             f'parameters (need more points than parameters)')
+    if not (sigma_force > 0 and sigma_moment > 0 and sigma_sinkage >= 0 and max_rel_se > 0):
+        raise IdentifyError('sigma_force, sigma_moment and max_rel_se must be > 0, '
+                            'sigma_sinkage >= 0')
     quantities = [q for q in ('F_N', 'F_DP', 'M_R', 'F_S')
                   if np.isfinite(getattr(points, q)).any()]
     sigma = {'F_N': sigma_force, 'F_DP': sigma_force, 'F_S': sigma_force, 'M_R': sigma_moment}
     base = soil_mapping(soil_init)
     initial = {n: (base[n] if n in base else base['k_phi'] + base['k_c'] / geometry.width)
                for n in FIT_NAMES}
-    active = list(names)
+
+    def run(active):
+        return _fit(points, geometry, base, active, sigma, quantities, starts, sigma_sinkage)
+    # 1. every named parameter free: the marginal standard errors say what the
+    # data determine, whatever the start values of the others
+    sol, full, se_full, corr_all, _ = run(names)
+    chi2_red = 2.0 * sol.cost / max(_dof(points, quantities) - len(names), 1)
+    if chi2_red > 2.0:
+        notes.append(f'the residuals are {math.sqrt(chi2_red):.3g} times the stated noise '
+                     f'(reduced chi-square {chi2_red:.3g}): the standard errors are scaled by '
+                     f'that, but a systematic model error can bias values beyond them; '
+                     f'check the residual plots and held-out predictions')
+    start = np.abs(np.array([initial[n] for n in names]))
+    zero_ok = np.array([n in _ZERO_OK for n in names])
+    ref = np.where(zero_ok & (np.abs(full) < 0.1 * start), start, np.abs(full))
+    rel = np.where(ref > 0, se_full / np.where(ref > 0, ref, 1.0), np.inf)
     undetermined = []
-    while True:
-        sol, nat, se, corr, cond = _fit(points, geometry, base, active, sigma, quantities,
-                                        starts)
-        # relative to the value; for a parameter that may physically be 0 and was
-        # fitted to ~0 (a negligible cohesion), relative to its start value
-        start = np.abs(np.array([initial[n] for n in active]))
-        zero_ok = np.array([n in _ZERO_OK for n in active])
-        ref = np.where(zero_ok & (np.abs(nat) < 0.1 * start), start, np.abs(nat))
-        rel = np.where(ref > 0, se / np.where(ref > 0, ref, 1.0), np.inf)
-        # a parameter driven onto a bound is not determined by the data (except
-        # a cohesion of 0, a physical value judged by its standard error)
-        for i, n in enumerate(active):
-            b0, b1 = _BOUNDS[n]
-            at = (abs(nat[i] - b0) <= 1e-6 * max(abs(b0), 1e-12) or
-                  abs(nat[i] - b1) <= 1e-6 * max(abs(b1), 1e-12))
-            if at and not (n in _ZERO_OK and b0 == 0.0 and nat[i] <= 1e-9):
-                rel[i] = np.inf
-        bad = [i for i in range(len(active)) if not np.isfinite(rel[i]) or rel[i] > max_rel_se]
-        if not bad:
-            break
-        worst = max(bad, key=lambda i: rel[i] if np.isfinite(rel[i]) else math.inf)
-        name = active[worst]
-        why = (f'relative standard error {rel[worst]:.3g} > {max_rel_se:g}'
-               if np.isfinite(rel[worst]) else 'driven onto a bound or no influence')
-        notes.append(f'{name}: not determined by this data ({why} with {", ".join(active)} '
-                     f'fitted); kept at its start value {initial[name]:.6g}')
-        undetermined.append(name)
-        active.pop(worst)
-        if not active:
-            break
+    for i, n in enumerate(names):
+        b0, b1 = _BOUNDS[n]
+        at = (abs(full[i] - b0) <= 1e-6 * max(abs(b0), 1e-12) or
+              abs(full[i] - b1) <= 1e-6 * max(abs(b1), 1e-12))
+        if at and not (n in _ZERO_OK and b0 == 0.0 and full[i] <= 1e-9):
+            notes.append(f'{n}: not determined by this data (driven onto a bound, '
+                         f'{full[i]:.6g}); kept at its start value {initial[n]:.6g}')
+            undetermined.append(n)
+        elif not (rel[i] <= max_rel_se):
+            notes.append(f'{n}: not determined by this data (relative standard error '
+                         f'{rel[i]:.3g} > {max_rel_se:g} with {", ".join(names)} free); '
+                         f'kept at its start value {initial[n]:.6g}')
+            undetermined.append(n)
+    # 2. the soil to write: the undetermined ones back at their start values and
+    # the rest refitted, if the data are consistent with those start values
+    # (cost rise within the 95 % chi-square bound of k = len(undetermined)
+    # degrees of freedom, in units of the residual variance); otherwise the
+    # data exclude the start values without pinning the parameters down, and
+    # the full fit (every value) is the soil that predicts the data
+    nat, active, corr = full, list(names), corr_all
+    if undetermined:
+        active = [n for n in names if n not in undetermined]
+        s2 = 2.0 * sol.cost / max(_dof(points, quantities) - len(names), 1)
+        if active:
+            sol_c, nat_c, _, corr_c, _ = run(active)
+            cost_c = sol_c.cost
+        else:
+            sol_c, nat_c, corr_c = None, np.zeros(0), np.zeros((0, 0))
+            cost_c = 0.5 * float(np.sum(_resid_at(points, geometry, soil_init, sigma,
+                                                  quantities) ** 2))
+        from scipy.stats import chi2
+        rise = 2.0 * (cost_c - sol.cost) / s2
+        bound = float(chi2.ppf(0.95, len(undetermined)))
+        if rise <= bound:
+            sol, nat, corr = sol_c, nat_c, corr_c
+            notes.append(f'the data are consistent with the start values of '
+                         f'{", ".join(undetermined)} (cost rise {rise:.3g} <= {bound:.3g}, '
+                         f'chi-square 95 %): the soil keeps them, the others refitted')
+        else:
+            active = list(names)
+            notes.append(f'the data exclude the start values of {", ".join(undetermined)} '
+                         f'(cost rise {rise:.3g} > {bound:.3g}, chi-square 95 %) without '
+                         f'pinning them to {max_rel_se:g}: the soil keeps the full fit\'s '
+                         f'values for prediction; do not read them as measured')
     values = dict(initial)
     se_d = {n: None for n in FIT_NAMES}
+    fitted = [n for n in active if n not in undetermined]
     if active:
-        for n, v, e in zip(active, nat, se):
-            values[n] = float(v)
-            se_d[n] = float(e)
+        for n, v in zip(active, nat):
+            if n in fitted:
+                values[n] = float(v)
+                se_d[n] = float(se_full[names.index(n)])
+        keep = [names.index(n) for n in fitted]
+        corr = np.asarray(corr_all)[np.ix_(keep, keep)]
         soil = _with(base, active, nat)
         cost = float(sol.cost)
     else:
@@ -437,10 +572,13 @@ def identify(points: Points, geometry: WheelGeometry, soil_init: Soil, fit, *,
     residuals = {q: getattr(points, q) - pr[q] for q in ('F_N', 'F_DP', 'M_R', 'F_S')}
     rms = {q: (float(np.sqrt(np.nanmean(r ** 2))) if np.isfinite(r).any() else None)
            for q, r in residuals.items()}
-    return Identification(values=values, initial=initial, se=se_d, fitted=active,
-                          undetermined=undetermined, corr=np.asarray(corr), soil=soil, rms=rms,
+    written = {n: float(v) for n, v in zip(active, nat)}
+    return Identification(values=values, initial=initial, se=se_d, fitted=fitted,
+                          undetermined=undetermined, written=written, corr=np.asarray(corr),
+                          soil=soil, rms=rms,
                           residuals=residuals, points=points, geometry=geometry, cost=cost,
-                          notes=notes)
+                          notes=notes, names=list(names), corr_all=np.asarray(corr_all),
+                          rel_se={n: float(r) for n, r in zip(names, rel)})
 
 
 def write_soil(result: Identification, path, *, name=None, data_desc='') -> Path:
@@ -457,8 +595,15 @@ def write_soil(result: Identification, path, *, name=None, data_desc='') -> Path
            f'RMS residuals ' + ', '.join(f'{q} {v:.3g}' for q, v in result.rms.items()
                                          if v is not None)]
     if result.undetermined:
-        src.append('not determined by the data, kept at the start soil\'s values: ' +
-                   ', '.join(result.undetermined))
+        kept = [n for n in result.undetermined if n not in result.written]
+        fit_only = [n for n in result.undetermined if n in result.written]
+        if kept:
+            src.append('not determined by the data, kept at the start soil\'s values: ' +
+                       ', '.join(kept))
+        if fit_only:
+            src.append('not determined by the data (the start values are excluded), written '
+                       'at the fit\'s values for prediction only: ' +
+                       ', '.join(f'{n} = {result.written[n]:.6g}' for n in fit_only))
     src += [f'other parameters and start values: {s}' for s in result.soil.sources]
     d['sources'] = src
     d['description'] = (f'Identified by terrasim identify from {data_desc or result.points.source}'

@@ -386,6 +386,7 @@ class ChunkProcessor:
             rows[f'slip_{w}'] = wk.slip[:, k]
             rows[f'skid_{w}'] = wk.skid[:, k]
             rows[f'omega_{w}'] = wk.spin[:, k]
+            rows[f'dir_{w}'] = wk.direction[:, k]
             rows[f'sinkage_{w}'] = wheel[:, k, 4]
             rows[f'fn_{w}'] = wheel[:, k, 0]
             rows[f'fdp_{w}'] = wheel[:, k, 1]

@@ -40,8 +40,13 @@ def register(subparsers) -> None:
                    help='force measurement noise (N, default 1)')
     p.add_argument('--sigma-moment', type=float, default=0.05, metavar='NM',
                    help='moment measurement noise (N m, default 0.05)')
-    p.add_argument('--max-rel-se', type=float, default=0.25, metavar='X',
-                   help='a parameter with a larger relative standard error is not determined')
+    p.add_argument('--sigma-sinkage', type=float, default=0.0, metavar='M',
+                   help='sinkage measurement noise (m; default 0: sinkage taken as exact); '
+                        '> 0 fits the true sinkages too (errors in variables)')
+    p.add_argument('--max-rel-se', type=float, default=0.05, metavar='X',
+                   help='a parameter whose standard error (all named parameters free) '
+                        'exceeds X of its value is not determined (default 0.05: the '
+                        '+-2 SE interval within +-10 %%)')
     p.set_defaults(func=main)
 
 
@@ -83,18 +88,23 @@ def main(args) -> int:
                             '--radius/--width/--lug-height')
     points = Points.concat(parts)
     res = identify(points, geometry, soil0, args.fit.split(','), sigma_force=args.sigma_force,
-                   sigma_moment=args.sigma_moment, max_rel_se=args.max_rel_se)
+                   sigma_moment=args.sigma_moment, sigma_sinkage=args.sigma_sinkage,
+                   max_rel_se=args.max_rel_se)
     print(f'{len(points)} points from {len(args.data)} file(s); start soil {soil0.name}')
-    print(f'{"parameter":>20} {"start":>12} {"identified":>12} {"std error":>10}')
+    print(f'{"parameter":>20} {"start":>12} {"identified":>12} {"std error":>10} '
+          f'{"rel se":>8} {"written":>12}')
     for n in res.fitted + res.undetermined:
         se = res.se[n]
-        print(f'{n:>20} {res.initial[n]:12.5g} {res.values[n]:12.5g} '
-              f'{"-" if se is None else format(se, ".3g"):>10}')
-    if len(res.fitted) > 1:
-        print('correlation (' + ', '.join(res.fitted) + '):')
-        print(np.array2string(res.corr, precision=2, suppress_small=True))
+        ident = format(res.values[n], '12.5g') if n in res.fitted else f'{"undetermined":>12}'
+        written = res.written.get(n, res.initial[n])
+        print(f'{n:>20} {res.initial[n]:12.5g} {ident} '
+              f'{"-" if se is None else format(se, ".3g"):>10} {res.rel_se[n]:8.3g} '
+              f'{written:12.5g}')
+    if len(res.names) > 1:
+        print('correlation, every named parameter free (' + ', '.join(res.names) + '):')
+        print(np.array2string(res.corr_all, precision=2, suppress_small=True))
     for note in res.notes:
-        print('not determined: ' + note)
+        print('note: ' + note)
     if not res.undetermined:
         print('every fitted parameter is determined by the data')
     print('RMS residuals: ' + ', '.join(f'{q} {v:.3g}' for q, v in res.rms.items()
