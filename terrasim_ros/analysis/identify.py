@@ -32,10 +32,11 @@ is not on a bound.  A null direction of the Jacobian (K_s traded against n0)
 gives every parameter along it a large standard error, so none of them is
 reported; holding one at a wrong value and quoting the others' conditional
 errors (which made K_s compensate n0 by a factor of 10 on dry sand) is not
-done.  The soil written: the undetermined parameters at their start values
-and the others refitted if the data are consistent with those values (cost
-rise within the chi-square 95 % bound); otherwise every value from the full
-fit (the data exclude the start values without pinning them), flagged.
+done.  The soil written: each undetermined parameter, least determined
+first, back at its start value with the others refitted, if the data are
+consistent with that (cost rise within the chi-square 95 % bound); one whose
+start value the data exclude keeps its full-fit value, flagged "for
+prediction only".
 Judge a fit also by its predictions on held-out points.
 
 Names: soil-file keys (``K_s n0 n1 cohesion friction_angle_deg k k_y c_P1 c_P2
@@ -514,44 +515,47 @@ def identify(points: Points, geometry: WheelGeometry, soil_init: Soil, fit, *,
               abs(full[i] - b1) <= 1e-6 * max(abs(b1), 1e-12))
         if at and not (n in _ZERO_OK and b0 == 0.0 and full[i] <= 1e-9):
             notes.append(f'{n}: not determined by this data (driven onto a bound, '
-                         f'{full[i]:.6g}); kept at its start value {initial[n]:.6g}')
+                         f'{full[i]:.6g})')
             undetermined.append(n)
         elif not (rel[i] <= max_rel_se):
             notes.append(f'{n}: not determined by this data (relative standard error '
-                         f'{rel[i]:.3g} > {max_rel_se:g} with {", ".join(names)} free); '
-                         f'kept at its start value {initial[n]:.6g}')
+                         f'{rel[i]:.3g} > {max_rel_se:g} with {", ".join(names)} free)')
             undetermined.append(n)
-    # 2. the soil to write: the undetermined ones back at their start values and
-    # the rest refitted, if the data are consistent with those start values
-    # (cost rise within the 95 % chi-square bound of k = len(undetermined)
-    # degrees of freedom, in units of the residual variance); otherwise the
-    # data exclude the start values without pinning the parameters down, and
-    # the full fit (every value) is the soil that predicts the data
+    # 2. the soil to write: each undetermined parameter (least determined
+    # first) goes back to its start value, the rest refitted, if the data are
+    # consistent with that (the cost rise over the full fit, in units of the
+    # residual variance, within the chi-square 95 % bound for the number held);
+    # one the data exclude at its start value keeps its full-fit value, for
+    # prediction only
     nat, active, corr = full, list(names), corr_all
+    held = []
     if undetermined:
-        active = [n for n in names if n not in undetermined]
-        s2 = 2.0 * sol.cost / max(_dof(points, quantities) - len(names), 1)
-        if active:
-            sol_c, nat_c, _, corr_c, _ = run(active)
-            cost_c = sol_c.cost
-        else:
-            sol_c, nat_c, corr_c = None, np.zeros(0), np.zeros((0, 0))
-            cost_c = 0.5 * float(np.sum(_resid_at(points, geometry, soil_init, sigma,
-                                                  quantities) ** 2))
         from scipy.stats import chi2
-        rise = 2.0 * (cost_c - sol.cost) / s2
-        bound = float(chi2.ppf(0.95, len(undetermined)))
-        if rise <= bound:
-            sol, nat, corr = sol_c, nat_c, corr_c
-            notes.append(f'the data are consistent with the start values of '
-                         f'{", ".join(undetermined)} (cost rise {rise:.3g} <= {bound:.3g}, '
-                         f'chi-square 95 %): the soil keeps them, the others refitted')
-        else:
-            active = list(names)
-            notes.append(f'the data exclude the start values of {", ".join(undetermined)} '
-                         f'(cost rise {rise:.3g} > {bound:.3g}, chi-square 95 %) without '
-                         f'pinning them to {max_rel_se:g}: the soil keeps the full fit\'s '
-                         f'values for prediction; do not read them as measured')
+        s2 = 2.0 * sol.cost / max(_dof(points, quantities) - len(names), 1)
+        cost_full = sol.cost
+        for n in sorted(undetermined, key=lambda n: -rel[names.index(n)]):
+            trial = held + [n]
+            act = [m for m in names if m not in trial]
+            if act:
+                sol_c, nat_c, _, corr_c, _ = run(act)
+                cost_c = sol_c.cost
+            else:
+                sol_c, nat_c, corr_c = None, np.zeros(0), np.zeros((0, 0))
+                cost_c = 0.5 * float(np.sum(_resid_at(points, geometry, soil_init, sigma,
+                                                      quantities) ** 2))
+            rise = 2.0 * (cost_c - cost_full) / s2
+            bound = float(chi2.ppf(0.95, len(trial)))
+            if rise <= bound:
+                held, active = trial, act
+                sol, nat, corr = sol_c, nat_c, corr_c
+                notes.append(f'{n}: the soil keeps its start value {initial[n]:.6g} (the data '
+                             f'are consistent with it: cost rise {rise:.3g} <= {bound:.3g}, '
+                             f'chi-square 95 %, with {", ".join(trial)} held)')
+            else:
+                notes.append(f'{n}: the data exclude its start value (cost rise {rise:.3g} > '
+                             f'{bound:.3g}, chi-square 95 %) without pinning it to '
+                             f'{max_rel_se:g}: the soil keeps the fit\'s value, for '
+                             f'prediction only; do not read it as measured')
     values = dict(initial)
     se_d = {n: None for n in FIT_NAMES}
     fitted = [n for n in active if n not in undetermined]
