@@ -89,12 +89,15 @@ def main():
     start = load_soil(START)
     res = identify(pts.subset(fitset), WHEEL, start, FIT)
     print(f'fit on {int(fitset.sum())} points (repeats 1-2, skid 0-30 deg); start {start.name}')
-    for n in res.fitted + res.undetermined:
-        se = res.se[n]
-        print(f'  {n:20s} {res.values[n]:12.5g}  +- {"-" if se is None else f"{se:.3g}"}')
+    for n in res.fitted:
+        print(f'  {n:20s} {res.values[n]:12.5g}  +- {res.se[n]:.3g}')
+    for n in res.undetermined:
+        print(f'  {n:20s} undetermined (relative standard error {res.rel_se[n]:.3g}); '
+              f'soil keeps {res.written.get(n, res.initial[n]):.5g}')
     for note in res.notes:
         print('  ' + note)
-    print('  correlation:', np.array2string(res.corr, precision=2, suppress_small=True))
+    print('  correlation (all free: ' + ', '.join(res.names) + '):\n',
+          np.array2string(res.corr_all, precision=2, suppress_small=True))
     print('  fit RMS:', {k: None if v is None else round(v, 3) for k, v in res.rms.items()})
     soil = res.soil
     H = pts.subset(held)

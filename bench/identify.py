@@ -3,26 +3,40 @@
 For each soil (toyoura_flat, dry_sand_lll, lunar_regolith) El-Dorado II is
 simulated (engine public API) in two experiment sets, as Ding et al. did:
 
-* drawbar-pull sweep: flat ground, all wheels at 1 rad/s, a backward force of
-  0, 25 and 50 N on the body;
+* drawbar-pull sweep: flat ground, all wheels at 1 rad/s, a constant
+  horizontal force on the body of -30, -15, 0, 15, 30 and 50 N (backward
+  load; negative = towed forward), covering a drawbar pull-slip curve from
+  its low/negative-slip end to as much load as the soil carries (on dry sand
+  the rover cannot hold 50 N and slides back: that run gives no steady point);
+  repeated at -15, 15 and 50 N with BALLAST = 15 kg on the payload plate
+  (behind the centre: wheel loads 52-94 N become ~60-150 N), as a test bed
+  repeats a sweep at several wheel loads: the load range is what separates
+  K_s from n0;
 * slope sweep: 5 and 10 deg slopes, all wheels at 1 rad/s;
 
-each run DURATION s, recorded at 20 Hz into a terrasim bag with sensor noise:
-F/T force N(0, 1 N) and moment N(0, 0.05 N m) on every wheel wrench, sinkage
-N(0, 1 mm), wheel encoders quantised to 4096 counts/rev (rates from the
-quantised positions).  ``terrasim identify``'s bag reader takes the steady
-windows (from SETTLE s on) and fits K_s, n0, n1, c, phi, k from a start soil =
-the truth with those six moved (K_s x 0.7, n0 x 1.3, n1 + 0.3, c x 2 + 200 Pa,
-phi - 5 deg, k x 1.8); the others are at their true values.
+each run DURATION = 12 s, recorded at 20 Hz into a terrasim bag with sensor
+noise: F/T force N(0, 1 N) and moment N(0, 0.05 N m) on every wheel wrench,
+sinkage N(0, 1 mm), wheel encoders quantised to 4096 counts/rev (rates from
+the quantised positions).  ``terrasim identify``'s bag reader takes the
+steady windows from SETTLE = 6 s on (slip-sinkage develops over a few
+contact lengths: at 0.05 m/s a 6 s run was still sinking in its last
+windows), and ``identify`` fits K_s, n0, n1, c, phi, k with the sinkage noise
+declared (``sigma_sinkage`` = 1 mm, errors in variables) from a start soil =
+the truth with those six moved (K_s x 0.7, n0 x 1.3, n1 + 0.3, c x 2 +
+200 Pa, phi - 5 deg, k x 1.8); the others are at their true values.
 
-Printed: identified vs true per soil, an identifiability table (which
-parameters the drawbar-pull set, the slope set and both determine), and a
-replay check: a rough-terrain run (random:1, toyoura_flat truth) replayed with
-the nominal (start) soil and with the soil identified from both sets; the
-errors are RMS position errors over the span both replays cover.
-Relative errors of parameters whose truth is 0 (n1 of the Bekker soils) are
-absolute.  Targets (issue 14): identifiable parameters within 10 %; the
-identified soil's replay error at most half the nominal's.
+Printed: identified vs true per soil (a parameter counts as identifiable only
+if ``identify`` reports it determined: standard error <= 5 % of its value
+with all six free), the notes (which values the soil file keeps), a held-out
+check (the drawbar-pull fit predicting the slope set, against the truth
+soil's RMS on the same points = the noise floor), an identifiability table
+(which parameters the drawbar-pull set, the slope set and both determine),
+and a replay check: a rough-terrain run (random:1, toyoura_flat truth)
+replayed with the nominal (start) soil and with the soil identified from
+both sets; the errors are RMS position errors over the span both replays
+cover.  Relative errors of parameters whose truth is 0 (n1 of the Bekker
+soils) are absolute.  Targets (issue 14): identifiable parameters within
+10 %; the identified soil's replay error at most half the nominal's.
 
 Last line:
 ``identify soils=<n> max_rel_err_identifiable=<x> replay_err_nominal_m=<a> replay_err_identified_m=<b>``
@@ -51,6 +65,9 @@ KEYS = ['K_s', 'n0', 'n1', 'cohesion', 'friction_angle_deg', 'k']
 #: low- and negative-slip end of a drawbar pull-slip curve) and slopes (deg)
 FORCES = (-30.0, -15.0, 0.0, 15.0, 30.0, 50.0)
 SLOPES = (5, 10)
+#: payload added (kg) for the drawbar-pull sweep at a higher wheel load
+BALLAST = 15.0
+BALLAST_FORCES = (-15.0, 15.0, 50.0)
 #: sinkage noise of one sample (m), given to identify (errors in variables)
 SIGMA_Z = 1e-3
 DURATION = 12.0
@@ -112,6 +129,33 @@ def record(path, rover, soil, terrain, *, wheel_speed=1.0, force=0.0, rng, durat
     return path
 
 
+def ballast_rover(tmp, extra_kg=BALLAST):
+    """El-Dorado II with ``extra_kg`` more on its payload plate (the shipped rover
+    file and URDF, payload mass and inertia scaled): the test-bed practice of
+    repeating a drawbar-pull sweep at another wheel load."""
+    import re
+
+    from terrasim_ros.core.rover import load_rover
+    cfg = Path(load_rover('el_dorado_ii').source).parent
+    ydoc = (cfg / 'el_dorado_ii.yaml').read_text()
+    urdf = (cfg / 'el_dorado_ii.urdf').read_text()
+    head, rest = urdf.split('<link name="payload_link">', 1)
+    m = float(re.search(r'<mass value="([0-9.]+)"/>', rest).group(1))
+    f = (m + extra_kg) / m
+    rest = re.sub(r'<mass value="[0-9.]+"/>', f'<mass value="{m + extra_kg}"/>', rest, count=1)
+    rest = re.sub(r'<inertia ixx="([0-9.]+)" ixy="0" ixz="0" iyy="([0-9.]+)" iyz="0" '
+                  r'izz="([0-9.]+)"/>',
+                  lambda g: (f'<inertia ixx="{float(g.group(1)) * f:.7g}" ixy="0" ixz="0" '
+                             f'iyy="{float(g.group(2)) * f:.7g}" iyz="0" '
+                             f'izz="{float(g.group(3)) * f:.7g}"/>'), rest, count=1)
+    (Path(tmp) / 'el_dorado_ii_ballast.urdf').write_text(head + '<link name="payload_link">'
+                                                         + rest)
+    ydoc = re.sub(r'^name: .*$', 'name: el_dorado_ii_ballast', ydoc, count=1, flags=re.M)
+    ydoc = re.sub(r'^urdf: .*$', 'urdf: el_dorado_ii_ballast.urdf', ydoc, count=1, flags=re.M)
+    (Path(tmp) / 'el_dorado_ii_ballast.yaml').write_text(ydoc)
+    return load_rover(Path(tmp) / 'el_dorado_ii_ballast.yaml')
+
+
 def moved_start(truth_path, tmp):
     import yaml
 
@@ -164,6 +208,11 @@ def main():
             flat = terrain_from_spec('flat')
             for f in FORCES:
                 b = record(tmp / f'{name}_dp{int(f)}', rover, soil, flat, force=f, rng=rng)
+                sets['drawbar pull'].append((b, 'flat'))
+            heavy = ballast_rover(tmp)
+            for f in BALLAST_FORCES:
+                b = record(tmp / f'{name}_ballast_dp{int(f)}', heavy, soil, flat, force=f,
+                           rng=rng)
                 sets['drawbar pull'].append((b, 'flat'))
             for deg in SLOPES:
                 b = record(tmp / f'{name}_slope{deg}', rover, soil,
