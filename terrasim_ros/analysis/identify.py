@@ -288,7 +288,12 @@ def predict(points: Points, geometry: WheelGeometry, soil: Soil) -> dict:
 @dataclass
 class Identification:
     """Result.  ``values``/``initial``/``se`` dict name -> value (SI, phi in deg;
-    se None for parameters not fitted); ``fitted`` (determined, fitted) and
+    se None for parameters not fitted; ``values`` of the determined parameters
+    are the full fit's, every named parameter free, the estimate ``se``
+    belongs to; of the others the start values); ``written`` name -> the
+    value in ``soil`` of every parameter refitted for it (the determined ones
+    may differ slightly from ``values``: refitted with undetermined ones held
+    at their start values); ``fitted`` (determined, fitted) and
     ``undetermined`` (kept at the start value) name lists; ``corr`` (p, p)
     correlation of ``fitted`` and ``corr_all`` that of every name in ``names``
     (the fit with all of them free); ``rel_se`` name -> relative standard
@@ -327,127 +332,6 @@ def _resolve_names(fit):
     if not names:
         raise IdentifyError('--fit: name at least one parameter')
     return names
-
-
-def _fit(points, geometry, base, names, sigma, quantities, starts=6, sigma_sinkage=0.0):
-    """One multi-start fit of ``names`` (the others at ``base``).  Returns
-    ``(sol, nat, se, corr, sinkage)``: natural values (p,), standard errors (p,)
-    and correlation (p, p) marginal over the latent sinkages (errors in
-    variables, when ``sigma_sinkage`` > 0), fitted sinkages (m,)."""
-    from scipy.optimize import least_squares
-    x0, lo, hi = [], [], []
-    for n in names:
-        v = float(base[n]) if n in base else float('nan')
-        if n == 'K_s' and n not in base:
-            v = float(base['k_phi'] + base['k_c'] / geometry.width)
-        b0, b1 = _BOUNDS[n]
-        v = min(max(v, b0 * (1 + 1e-9) if b0 > 0 else b0), b1)
-        if n in _LOG:
-            x0.append(math.log(v))
-            lo.append(math.log(b0))
-            hi.append(math.log(b1))
-        else:
-            x0.append(v)
-            lo.append(b0)
-            hi.append(b1)
-    p = len(names)
-    m = len(points)
-    eiv = sigma_sinkage > 0
-    z_meas = np.asarray(points.sinkage, dtype=float)
-    w = np.sqrt(points.count)
-    z_hi = geometry.radius * (1.0 - math.cos(_tm.DEFAULT_MAX_ENTRY_ANGLE))
-    if eiv:
-        x0 += list(np.clip(z_meas, 1e-6, z_hi))
-        lo += [1e-7] * m
-        hi += [z_hi] * m
-    lo_a, hi_a = np.array(lo), np.array(hi)
-    x0 = np.clip(np.array(x0), lo_a + 1e-12, hi_a - 1e-12)
-    sz = sigma_sinkage / w if eiv else None
-
-    def natural(x):
-        return [math.exp(v) if n in _LOG else v for n, v in zip(names, x[:p])]
-    meas = {q: getattr(points, q) for q in quantities}
-    fin = {q: np.isfinite(meas[q]) for q in quantities}
-    sig = {q: sigma[q] / w for q in quantities}
-    n_res = sum(int(f.sum()) for f in fin.values()) + (m if eiv else 0)
-    rows_of = np.concatenate([np.nonzero(fin[q])[0] for q in quantities])
-
-    def resid(x):
-        try:
-            soil = _with(base, names, natural(x))
-        except ValueError:
-            return np.full(n_res, 1e6)
-        z = x[p:] if eiv else z_meas
-        pr = predict(Points(**{**points.__dict__, 'sinkage': z}), geometry, soil)
-        parts = [((meas[q] - pr[q]) / sig[q])[fin[q]] for q in quantities]
-        if eiv:
-            parts.append((z_meas - z) / sz)
-        return np.concatenate(parts)
-
-    def jac(x, r0=None):
-        """Forward differences: one evaluation per parameter, one for all the
-        latent sinkages (each residual depends on its own point's only)."""
-        r0 = resid(x) if r0 is None else r0
-        J = np.zeros((n_res, len(x)))
-        for i in range(p):
-            h = 1e-6 * max(1.0, abs(x[i]))
-            h = -h if x[i] + h > hi_a[i] else h
-            xp = x.copy()
-            xp[i] += h
-            J[:, i] = (resid(xp) - r0) / h
-        if eiv:
-            z = x[p:]
-            h = 1e-6 * np.maximum(z, 1e-4)
-            h = np.where(z + h > z_hi, -h, h)
-            d = (resid(np.concatenate([x[:p], z + h])) - r0)
-            k = len(rows_of)
-            J[np.arange(k), p + rows_of] = d[:k] / h[rows_of]
-            J[k + np.arange(m), p + np.arange(m)] = d[k:] / h
-        return J
-    # multi-start: the start soil, then seeded points around it (the K_s-n0
-    # valley has poor local minima); the lowest cost wins
-    rng = np.random.default_rng(12345)
-    sol = None
-    for j in range(starts):
-        xs = x0.copy()
-        if j > 0:
-            span = np.where([n in _LOG for n in names], math.log(10.0),
-                            0.25 * (hi_a[:p] - lo_a[:p]))
-            xs[:p] = np.clip(x0[:p] + rng.uniform(-1, 1, p) * span, lo_a[:p] + 1e-9,
-                             hi_a[:p] - 1e-9)
-        cand = least_squares(resid, xs, jac=jac, bounds=(lo_a, hi_a), method='trf',
-                             x_scale='jac', max_nfev=200)
-        if sol is None or cand.cost < sol.cost:
-            sol = cand
-    nat = np.array(natural(sol.x))
-    r0 = resid(sol.x)
-    J = jac(sol.x, r0)
-    # theta columns to natural units (d/d log v = v d/dv), then relative:
-    # scaled by the larger of the value and the start value (a parameter
-    # fitted to ~0, e.g. a negligible cohesion, is judged against its start)
-    x_nat0 = np.array(natural(x0))
-    scale = np.maximum(np.abs(nat), np.abs(x_nat0))
-    scale = np.where(scale > 0, scale, 1.0)
-    for i, n in enumerate(names):
-        J[:, i] *= (scale[i] / nat[i]) if n in _LOG else scale[i]
-    if eiv:
-        J[:, p:] *= sz          # latent sinkages in units of their own noise
-    dof = max(n_res - len(sol.x), 1)
-    s2 = float(np.sum(r0 ** 2) / dof)
-    # covariance through the SVD of the scaled Jacobian: no truncation, a null
-    # direction gives a huge variance to the parameters along it; the theta
-    # block of the full inverse is the covariance marginal over the sinkages
-    _, sv, Vt = np.linalg.svd(J, full_matrices=False)
-    with np.errstate(over='ignore', divide='ignore'):
-        inv2 = np.minimum(1.0 / np.maximum(sv, 1e-150) ** 2, 1e300)
-    Vp = Vt[:, :p]
-    cov_rel = s2 * (Vp.T * inv2) @ Vp
-    d = np.sqrt(np.maximum(np.diag(cov_rel), 0.0))
-    se = d * scale
-    with np.errstate(invalid='ignore', divide='ignore'):
-        corr = np.clip(cov_rel / np.outer(d, d), -1.0, 1.0)
-    sinkage = np.array(sol.x[p:]) if eiv else z_meas.copy()
-    return sol, nat, se, corr, sinkage
 
 
 def _dof(points, quantities):
@@ -493,8 +377,11 @@ def identify(points: Points, geometry: WheelGeometry, soil_init: Soil, fit, *,
     initial = {n: (base[n] if n in base else base['k_phi'] + base['k_c'] / geometry.width)
                for n in FIT_NAMES}
 
+    from terrasim_ros.analysis.identify_fit import fit_parameters
+
     def run(active):
-        return _fit(points, geometry, base, active, sigma, quantities, starts, sigma_sinkage)
+        return fit_parameters(points, geometry, base, active, sigma, quantities, starts,
+                              sigma_sinkage)
     # 1. every named parameter free: the marginal standard errors say what the
     # data determine, whatever the start values of the others
     sol, full, se_full, corr_all, _ = run(names)
@@ -560,10 +447,11 @@ def identify(points: Points, geometry: WheelGeometry, soil_init: Soil, fit, *,
     se_d = {n: None for n in FIT_NAMES}
     fitted = [n for n in active if n not in undetermined]
     if active:
-        for n, v in zip(active, nat):
-            if n in fitted:
-                values[n] = float(v)
-                se_d[n] = float(se_full[names.index(n)])
+        for n in fitted:
+            # the estimate the standard error belongs to: the full fit's (the
+            # soil's refitted value is conditional on the start values held)
+            values[n] = float(full[names.index(n)])
+            se_d[n] = float(se_full[names.index(n)])
         keep = [names.index(n) for n in fitted]
         corr = np.asarray(corr_all)[np.ix_(keep, keep)]
         soil = _with(base, active, nat)
@@ -591,6 +479,10 @@ def write_soil(result: Identification, path, *, name=None, data_desc='') -> Path
     d = soil_mapping(result.soil)
     d['name'] = name or Path(path).stem
     fitted = ', '.join(f'{n} = {result.values[n]:.6g} +- {result.se[n]:.2g}'
+                       + (f' (written {result.written[n]:.6g}, refitted with the '
+                          f'undetermined at their start values)'
+                          if abs(result.written.get(n, result.values[n]) - result.values[n])
+                          > 1e-9 * abs(result.values[n]) else '')
                        for n in result.fitted)
     src = [f'terrasim identify: bounded least squares (scipy) of {fitted} on '
            f'{len(result.points)} steady points ({data_desc or result.points.source}); '
