@@ -160,33 +160,40 @@ def test_what_is_reported_determined_is_within_ten_percent_at_bench_noise(tmp_pa
 
 
 
+def _record(bag, wheel_speed, force, duration, soil=TRUTH):
+    """A terrasim bag (20 Hz) of El-Dorado II on flat ``soil``, every wheel at
+    ``wheel_speed`` rad/s, a horizontal ``force`` (N) on the body."""
+    from terrasim_ros import ros_messages as rm
+    from terrasim_ros.core.engine import Simulator
+    from terrasim_ros.core.terrain import terrain_from_spec
+    from terrasim_ros.rosbag import BagWriter
+    rover = load_rover('el_dorado_ii')
+    sim = Simulator(rover, load_soil(soil), terrain_from_spec('flat'))
+    sim.reset(0.0, 0.0, 0.0)
+    sim.set_wheel_speeds(np.full(rover.nw, wheel_speed))
+    sim.set_external_force(np.array([force, 0.0, 0.0]))
+    with BagWriter(bag) as w:
+        rm.add_topics(w, [s for s in rm.topic_table(rover.wheel_names, include_tf=False)
+                          if s.name != rm.DIAGNOSTICS])
+        w.write_message(rm.ROBOT_DESCRIPTION, rm.string_message(rover.urdf_xml), 0)
+        for _ in range(int(duration * 20) + 1):
+            snap = sim.snapshot()
+            for topic, msg in rm.snapshot_messages(snap, include_tf=False):
+                w.write_message(topic, msg, rm.to_nanoseconds(snap.time))
+            sim.step(10)
+    return rover, bag
+
+
 def test_bag_points_of_a_wheel_travelling_backward_are_in_its_travel_frame(tmp_path):
     """A rover reversing against a load: the windows' wrenches are mirrored into
     the wheels' travel frame, where the forward model predicts them (the raw
     body-frame drawbar pull has the opposite sign)."""
     pytest.importorskip('rosbags.rosbag2')
-    from terrasim_ros import ros_messages as rm
     from terrasim_ros.analysis.analyze import analyze_bag
     from terrasim_ros.analysis.identify import points_from_bag
-    from terrasim_ros.core.engine import Simulator
-    from terrasim_ros.core.terrain import terrain_from_spec
-    from terrasim_ros.rosbag import BagWriter
-    rover = load_rover('el_dorado_ii')
     soil = load_soil(TRUTH)
-    sim = Simulator(rover, soil, terrain_from_spec('flat'))
-    sim.reset(0.0, 0.0, 0.0)
-    sim.set_wheel_speeds(np.full(rover.nw, -1.0))
-    sim.set_external_force(np.array([30.0, 0.0, 0.0]))     # resists the reversing rover
-    bag = tmp_path / 'reverse'
-    with BagWriter(bag) as w:
-        rm.add_topics(w, [s for s in rm.topic_table(rover.wheel_names, include_tf=False)
-                          if s.name != rm.DIAGNOSTICS])
-        w.write_message(rm.ROBOT_DESCRIPTION, rm.string_message(rover.urdf_xml), 0)
-        for _ in range(int(6.0 * 20) + 1):
-            snap = sim.snapshot()
-            for topic, msg in rm.snapshot_messages(snap, include_tf=False):
-                w.write_message(topic, msg, rm.to_nanoseconds(snap.time))
-            sim.step(10)
+    # the force resists the reversing rover
+    rover, bag = _record(tmp_path / 'reverse', -1.0, 30.0, 6.0)
     series = analyze_bag(bag, terrain='flat', progress=False).series
     late = series['t'] >= 3.0
     for wname in rover.wheel_names:
@@ -199,3 +206,18 @@ def test_bag_points_of_a_wheel_travelling_backward_are_in_its_travel_frame(tmp_p
     np.testing.assert_allclose(pts.F_DP, pr['F_DP'], atol=0.3)
     np.testing.assert_allclose(pts.M_R, pr['M_R'], atol=0.03)
     np.testing.assert_allclose(pts.F_N, pr['F_N'], atol=1.0)
+
+
+def test_bag_windows_slower_than_the_engines_rest_regularisation_are_left_out(tmp_path):
+    """dry_sand_lll against a 30 N load: a steady slip of 0.73 at a wheel-centre
+    speed of 0.027 m/s, below 2 x the slip-regularising speed (0.04 m/s), where
+    the engine blends its tangential forces toward static friction (its F_DP
+    there exceeds the model's by 0.5-1 N); points_from_bag leaves such windows
+    out unless told otherwise."""
+    pytest.importorskip('rosbags.rosbag2')
+    from terrasim_ros.analysis.identify import points_from_bag
+    _, bag = _record(tmp_path / 'slow', 1.0, -30.0, 9.0, soil='dry_sand_lll')
+    with pytest.raises(IdentifyError, match='no steady window'):
+        points_from_bag(bag, terrain='flat', t_min=6.0)
+    pts = points_from_bag(bag, terrain='flat', t_min=6.0, min_speed=0.0)
+    assert len(pts) >= 8 and np.all(pts.slip > 0.6)

@@ -193,7 +193,8 @@ def load_csv(path) -> Points:
 
 
 def points_from_bag(bag, *, rover=None, topic_map=None, terrain=None, window=1.0,
-                    max_slip_std=0.02, max_sinkage_drift=1e-3, t_min=0.0) -> Points:
+                    max_slip_std=0.02, max_sinkage_drift=1e-3, min_speed=None,
+                    t_min=0.0) -> Points:
     """Steady points from a bag: per wheel, the means over ``window``-s windows
     (from ``t_min`` s after the first sample) in which the wheel is in contact,
     driven, travels one way, its slip is not saturated (|s| < 0.999: a wheel
@@ -204,7 +205,14 @@ def points_from_bag(bag, *, rover=None, topic_map=None, terrain=None, window=1.0
     climbing out of its rut is not steady).  A wheel travelling backward
     (``terramechanics.wheel_motion`` direction -1) has its F_DP, M_R and F_S
     mirrored into its travel frame (the model's mirror symmetry), so every
-    point is a forward-travel point.  ``count`` = samples in the window."""
+    point is a forward-travel point.  The wheel centre must also travel at
+    ``min_speed`` m/s at least (default twice the engine's slip-regularising
+    speed, 0.04 m/s: below it the engine blends the paper's tangential forces
+    toward static friction, and a slip ratio of two small speeds is noisy;
+    on dry sand at slip 0.73, 0.027 m/s, its drawbar pull was 0.5-1 N above
+    the model's).  ``count`` = samples in the window."""
+    from terrasim_ros.analysis.wheels import speed_epsilon
+    v_min = 2.0 * speed_epsilon() if min_speed is None else float(min_speed)
     from terrasim_ros.analysis.analyze import analyze_bag
     res = analyze_bag(bag, topic_map=topic_map, rover=rover, terrain=terrain, progress=False)
     s = res.series
@@ -223,10 +231,12 @@ def points_from_bag(bag, *, rover=None, topic_map=None, terrain=None, window=1.0
             z = s[f'sinkage_{w}'][m]
             omega = s[f'omega_{w}'][m]
             d = s[f'dir_{w}'][m] if f'dir_{w}' in s else np.ones(len(sl))
+            vx = s[f'vxc_{w}'][m] if f'vxc_{w}' in s else np.full(len(sl), np.inf)
             half = len(z) // 2
             if not (np.all(np.isfinite(fn)) and np.all(fn > 0) and np.all(np.isfinite(z))
                     and np.all(np.abs(omega) > 0.05) and np.std(sl) <= max_slip_std
                     and np.all(d == d[0]) and np.all(np.abs(sl) < 0.999)
+                    and np.all(np.abs(vx) >= v_min)
                     and abs(np.mean(z[half:]) - np.mean(z[:half])) <= max_sinkage_drift):
                 continue
             out['slip'].append(np.mean(sl))

@@ -387,6 +387,7 @@ class ChunkProcessor:
             rows[f'skid_{w}'] = wk.skid[:, k]
             rows[f'omega_{w}'] = wk.spin[:, k]
             rows[f'dir_{w}'] = wk.direction[:, k]
+            rows[f'vxc_{w}'] = wk.v_contact[:, k, 0]
             rows[f'sinkage_{w}'] = wheel[:, k, 4]
             rows[f'fn_{w}'] = wheel[:, k, 0]
             rows[f'fdp_{w}'] = wheel[:, k, 1]
