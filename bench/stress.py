@@ -31,7 +31,7 @@ def _one(args):
     d = r.drive
     return dict(seed=seed, rover=d.rover, soil=d.soil, terrain=d.terrain, failed=r.failed,
                 nonfinite=r.nonfinite, dropouts=r.dropouts, fn=r.max_fn_over_static,
-                jump=r.max_stop_sinkage_jump_mm, wlim=r.max_wheel_speed_over_limit,
+                jump=r.max_stop_sinkage_jump_mm, wlim=r.max_wheel_speed_over_limit, rest=r.max_rest_speed,
                 retries=r.substep_retries, t=r.sim_time, mobility=r.mobility)
 
 
@@ -57,7 +57,7 @@ def main(argv=None) -> int:
         for r in rows:
             print(f"run seed={r['seed']} {r['rover']} {r['soil']} {r['terrain']} fn={r['fn']:.2f} "
                   f"jump_mm={r['jump']:.1f} drop={r['dropouts']} wlim={r['wlim']:.2f} "
-                  f"retries={r['retries']} {r['mobility']}")
+                  f"rest_v={r['rest']:.3f} retries={r['retries']} {r['mobility']}")
     fails = [r for r in rows if r['failed']]
     for r in fails:
         print(f"FAIL seed={r['seed']} {r['rover']} {r['soil']} {r['terrain']}: {r['failed']}")
@@ -68,7 +68,8 @@ def main(argv=None) -> int:
     total = sum(states.values()) or 1
     print('mobility share of steps: ' + ' '.join(f'{k}={v / total:.3f}' for k, v in sorted(states.items())))
     print(f"substep_retries={sum(r['retries'] for r in rows)} max_wheel_speed_over_limit="
-          f"{max(r['wlim'] for r in rows):.3f} wall_s={time.perf_counter() - t0:.0f}")
+          f"{max(r['wlim'] for r in rows):.3f} max_rest_speed_m_s={max(r['rest'] for r in rows):.3f} "
+          f"wall_s={time.perf_counter() - t0:.0f}")
     nonfinite = sum(r['nonfinite'] for r in rows)
     print(f"stress runs={len(rows)} sim_hours={sum(r['t'] for r in rows) / 3600:.3f} "
           f"failures={len(fails)} nonfinite={nonfinite} dropouts={sum(r['dropouts'] for r in rows)} "

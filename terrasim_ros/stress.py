@@ -48,6 +48,7 @@ class DriveResult:
     max_fn_over_static: float = 0.0    # flat terrain, body-twist commands only
     max_stop_sinkage_jump_mm: float = 0.0  # flat terrain: sinkage change over a stop
     max_wheel_speed_over_limit: float = 0.0  # max |w| / max_speed
+    max_rest_speed: float = 0.0    # flat terrain: |v| + 0.35 m |yaw rate| (m/s) from 1.5 s after a stop command
     substep_retries: int = 0
     sim_time: float = 0.0
     mobility: dict = field(default_factory=dict)
@@ -95,6 +96,7 @@ def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
     max_speed = np.array([w.max_speed for w in sim.model.wheels])
     hist = []          # (fn, sinkage) of the last 3 steps, for dropout detection
     stop_ref = None    # sinkage just before a stop on flat ground, and the stop's end time
+    rest_from = None   # time from which a stopped rover on flat ground must be at rest
     prev_cmd = None
     counts = {}
     try:
@@ -109,6 +111,7 @@ def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
             moving_before = prev_cmd is not None and (prev_cmd[0] != 0.0 or prev_cmd[1] != 0.0)
             if flat and moving_before and vx == 0.0 and wz == 0.0:
                 stop_ref = (sim.snapshot().sinkage.copy(), min(t_end, sim.time + 2.0))
+            rest_from = sim.time + 1.5 if flat and vx == 0.0 and wz == 0.0 else None
             prev_cmd = (vx, wz)
             while sim.time < t_end - 1e-9:
                 sim.step(1)
@@ -132,6 +135,9 @@ def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
                                                  float((s.normal_forces / static).max()))
                 res.max_wheel_speed_over_limit = max(res.max_wheel_speed_over_limit,
                                                      float((np.abs(s.wheel_speeds) / max_speed).max()))
+                if rest_from is not None and s.time >= rest_from:
+                    res.max_rest_speed = max(res.max_rest_speed, float(
+                        np.linalg.norm(s.base_linear_velocity) + 0.35 * abs(s.base_angular_velocity[2])))
                 if stop_ref is not None:
                     jump = float(np.abs(s.sinkage - stop_ref[0]).max()) * 1e3
                     res.max_stop_sinkage_jump_mm = max(res.max_stop_sinkage_jump_mm, jump)

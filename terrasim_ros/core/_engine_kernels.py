@@ -32,7 +32,7 @@ _RUT_EXPONENT = 0.8
 
 #: Layout of the kernels' parameter vector ``prm``.
 PARAMS = ('dt', 'kappa', 'zeta', 'v_eps', 'cohesion', 'friction', 'inv_k', 'inv_k_y',
-          'zeta_stick', 'dv', 'dz', 'rest_time', 'slip_speed_epsilon')
+          'zeta_stick', 'dv', 'dz', 'rest_time', 'slip_speed_epsilon', 'preslip_unwind')
 
 
 @_jit
@@ -363,6 +363,10 @@ def commit_kernel(z, z_eff, fn_load, vc, U, v_new, released, speed, slip, skid, 
         ze = min(max(z_eff[i], 0.0), rr)
         length = max(math.sqrt(ze * (2.0 * rr - ze)), 0.05 * rr)
         k = math.exp(-(speed[i] / length + 1.0 / rest) * dt)
+        # the pre-slip state also unwinds with the soil's shear displacement
+        # (step.PRESLIP_UNWIND shear moduli of slip travel per e-fold)
+        shear = prm[13] * math.sqrt(((u0 - rr * u3) * ikx) ** 2 + (u1 * iky) ** 2)
+        k2 = math.exp(-(speed[i] / length + 1.0 / rest + shear) * dt)
         s = slip[i]
         d = direction[i]
         slip_eff[i] = s + (slip_eff[i] - s) * k
@@ -377,8 +381,8 @@ def commit_kernel(z, z_eff, fn_load, vc, U, v_new, released, speed, slip, skid, 
         skid_eff[i] = bi + (skid_eff[i] - bi) * k
         dir_eff[i] = d + (dir_eff[i] - d) * k
         if split:
-            slip_t[i] = s + (slip_t[i] - s) * k
-            dir_t[i] = d + (dir_t[i] - d) * k
+            slip_t[i] = s + (slip_t[i] - s) * k2
+            dir_t[i] = d + (dir_t[i] - d) * k2
     if split:
         same = True
         for i in range(nw):

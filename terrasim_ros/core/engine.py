@@ -48,7 +48,8 @@ from terrasim_ros.core.rover import RoverModel, load_rover
 from terrasim_ros.core.soil import Soil, load_soil
 from terrasim_ros.core.soilcontact import PlasticSoilContact
 from terrasim_ros.core.step import (  # noqa: F401  (re-exported)
-    MAX_SUBSTEP_LEVEL, SINKAGE_SLIP_LENGTH, SLIP_REST_TIME, SLIP_SPEED_EPSILON, SimulationError,
+    MAX_SUBSTEP_LEVEL, PRESLIP_UNWIND, SINKAGE_SLIP_LENGTH, SLIP_REST_TIME, SLIP_SPEED_EPSILON,
+    SimulationError,
     _DV, _DZ, _WHEEL_SPEED_FACTOR)
 from terrasim_ros.core.spatial import quat_to_matrix
 from terrasim_ros.core.terrain import DEM, terrain_from_spec
@@ -249,6 +250,10 @@ class Simulator:
         self._steer_full = np.array([s.joint_index for s in m.steering], dtype=int)
         self._steer_red = np.array([_reduced_index(m, int(j), 'steering') for j in self._steer_full],
                                    dtype=int)
+        # joint-limit stops of the passive and steering coordinates (step.joint_stops)
+        si, slo, shi = _setdown.passive_coordinates(self, steering=True)
+        keep = np.isfinite(slo) | np.isfinite(shi)
+        self._stops = (si[keep], slo[keep], shi[keep])
         ws = m.wheels
         self._motors = WheelMotors(kp=[w.kp for w in ws], ki=[w.ki for w in ws],
                                    max_torque=[w.max_torque for w in ws],
@@ -274,7 +279,7 @@ class Simulator:
         sc = self._soilc
         self._prm = np.array([dt, sc.kappa, sc.zeta, sc.v_eps, sc.cohesion, sc.friction,
                               sc._inv_k[0], sc._inv_k[1], sc.zeta_stick, _DV, _DZ,
-                              SLIP_REST_TIME, SLIP_SPEED_EPSILON], dtype=float)
+                              SLIP_REST_TIME, SLIP_SPEED_EPSILON, PRESLIP_UNWIND], dtype=float)
         # command mapping geometry (base frame, nominal pose)
         self._wheel_xy = np.array(m.wheel_position_nominal, dtype=float)[:, :2]
         self._steer_xy = (np.array(m.steering_position_nominal, dtype=float)[:, :2] if ns

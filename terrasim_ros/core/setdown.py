@@ -106,11 +106,14 @@ def set_down(sim, x: float, y: float, yaw: float) -> None:
     sim._servos.reset(m.coupling[sim._steer_full] @ st.q if sim.ns else np.zeros(0))
 
 
-def passive_coordinates(sim):
-    """Reduced indices (k,) of the passive joints (neither wheel nor steering) and
-    their bounds (k,), (k,) from the joint limits of every full joint they move."""
+def passive_coordinates(sim, *, steering: bool = False):
+    """Reduced indices (k,) of the passive joints (neither wheel nor steering;
+    with ``steering`` the steering joints too) and their bounds (k,), (k,)
+    from the joint limits of every full joint they move (+-inf: no limit)."""
     m = sim.model
-    busy = set(int(i) for i in sim._wheel_red) | set(int(i) for i in sim._steer_red)
+    busy = set(int(i) for i in sim._wheel_red)
+    if not steering:
+        busy |= set(int(i) for i in sim._steer_red)
     idx, lo, hi = [], [], []
     G = np.asarray(m.coupling)
     for k in range(m.nq):

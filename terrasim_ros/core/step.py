@@ -37,7 +37,8 @@ from terrasim_ros.core.contact import wheel_contacts
 
 __all__ = ['SimulationError', 'advance', 'evaluate', 'soil_forces', 'deep_sinkage', 'preslip',
            'relax_sinkage_slip', 'fail', 'SLIP_SPEED_EPSILON', 'SLIP_REST_TIME',
-           'SINKAGE_SLIP_LENGTH', 'MAX_SUBSTEP_LEVEL']
+           'SINKAGE_SLIP_LENGTH', 'MAX_SUBSTEP_LEVEL', 'PRESLIP_UNWIND', 'JOINT_STOP_STIFFNESS',
+           'JOINT_STOP_DAMPING', 'joint_stops']
 
 #: Speed (m/s) below which the slip ratio is regularised (terramechanics.wheel_motion):
 #: slip-sinkage needs the wheel to travel; the skid angle the transient skid relaxes
@@ -49,6 +50,15 @@ SLIP_REST_TIME = 0.2
 #: sinkage exponent N = n0 + n1 s uses a slip state lagging the driving slip
 #: over this travel (docs/engine.md, "Slip-sinkage").
 SINKAGE_SLIP_LENGTH = 4.0
+#: Unwinding of the pre-slip state (the static-friction force a wheel held,
+#: handed over to the paper's forces as a slip state ``(s_t, d_t)``): besides
+#: the transient slip's relaxation over wheel travel, it relaxes by one e-fold
+#: per ``1 / PRESLIP_UNWIND`` shear moduli (k, k_y) of slip displacement
+#: ``|v_x - r w|, |v_y|``: the held force is shear stored in the soil, and it
+#: unwinds as the soil shears, not as the wheel travels.  Without it a held
+#: force outlived a reversal of the wheel's travel and pushed the rover the
+#: way it was sliding (docs/engine.md, "Pre-slip unwinds with shear").
+PRESLIP_UNWIND = 1.0
 #: Substep retries of a step whose guard fired: dt/2, dt/4, ... down to dt / 2**this.
 MAX_SUBSTEP_LEVEL = 4
 
@@ -62,6 +72,13 @@ _DZ = 1e-6
 # Set-down: viscous brake (N m s/rad) on the wheel joints while settling, so
 # the wheels do not roll while the motors' integrators could not yet hold them.
 _SETTLE_BRAKE = 1.0e4
+
+# Joint-limit stops (the URDF <limit> of passive and steering joints): a
+# one-sided spring-damper on the joint coordinate beyond its limit, in the
+# implicit step (stiffness and damping terms), so a steering servo that the
+# soil overpowers ends at its mechanical stop instead of swivelling round.
+JOINT_STOP_STIFFNESS = 2.0e4    # N m/rad
+JOINT_STOP_DAMPING = 2.0e2      # N m s/rad
 
 # Guard bounds ("far past limits"): a state beyond them is not physical.
 _MAX_BASE_SPEED = 20.0          # m/s
@@ -180,7 +197,28 @@ def evaluate(sim, st, *, update: bool):
     if sim.ns:
         D[sim._steer_dof] = damp_s
         K[sim._steer_dof] = stiff_s
+    joint_stops(sim, st, tau, D, K)
     return info, tau, bw, D, K
+
+
+def joint_stops(sim, st, tau, D, K) -> None:
+    """Add the joint-limit stops to the joint torques ``tau`` (nq,) N m and the
+    implicit step's damping ``D`` and stiffness ``K`` (nv,): for a coordinate
+    beyond its limit by ``p`` rad, ``-JOINT_STOP_STIFFNESS p -
+    JOINT_STOP_DAMPING qdot``; nothing inside the limits."""
+    idx, lo, hi = sim._stops
+    if not idx.shape[0]:
+        return
+    q = st.q[idx]
+    pen = np.where(q > hi, q - hi, np.where(q < lo, q - lo, 0.0))
+    on = pen != 0.0
+    if not on.any():
+        return
+    k = JOINT_STOP_STIFFNESS * on
+    c = JOINT_STOP_DAMPING * on
+    tau[idx] += -k * pen - c * st.qdot[idx]
+    K[6 + idx] += k
+    D[6 + idx] += c
 
 
 def soil_forces(sim, z_eff, v_c, spin, w_bar):
@@ -279,9 +317,18 @@ def preslip(sim, info) -> None:
     step = np.where(slope > 1e-6, (np.abs(target) - dp0) / np.where(slope > 1e-6, slope, 1.0),
                     -0.05)
     s_star = np.clip(s0 + np.clip(step, -0.1, 0.1), -0.9, 0.9)
-    h = np.where(held, 1.0 - w, 0.0)
-    sim._slip_t = h * s_star + (1.0 - h) * sim._slip_t
-    sim._dir_t = h * sgn + (1.0 - h) * sim._dir_t
+    # Only a pre-slip whose drawbar pull has the held force's sign represents
+    # it.  Where the model's F_DP stays <= 0 at every slip (deep sinkage in
+    # soft soil: compaction resistance exceeds the thrust), sign(T) F_DP(s*)
+    # would point against T, i.e. push the wheel the way it slides (energy from
+    # nowhere); such a wheel keeps its transient slip state instead.
+    ok = dp0 + slope * (s_star - s0) > 0.0
+    h = np.where(held & ok, 1.0 - w, 0.0)
+    bad = held & ~ok
+    slip_t = np.where(bad, sim._slip_eff, sim._slip_t)
+    dir_t = np.where(bad, sim._dir_eff, sim._dir_t)
+    sim._slip_t = h * s_star + (1.0 - h) * slip_t
+    sim._dir_t = h * sgn + (1.0 - h) * dir_t
     sim._split = True
 
 
