@@ -31,10 +31,8 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
+from rcl_interfaces.msg import ParameterType, SetParametersResult
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.srv import LoadMap
 from std_msgs.msg import Float64MultiArray, String
@@ -45,7 +43,9 @@ from terrasim_ros.node_commands import (STEERING, TWIST, WHEELS, Command, Comman
                                         clamp_twist, twist_limits)
 from terrasim_ros.node_faults import (INJECT_SERVICE, INJECTED_CAUSE, ErrorState, guarded,
                                       test_hooks_enabled)
+from terrasim_ros.node_diagnostics import DiagnosticsMixin, LoopStats as _LoopStats
 from terrasim_ros.node_recorder import Recorder, RecordingError
+from terrasim_ros.node_services import ServicesMixin
 
 NODE_NAME = 'terrasim'
 
@@ -59,98 +59,10 @@ STEERING_COMMANDS = 'steering_position_controller/commands'
 MAX_LAG = 1.0
 
 
-def _float_range(lo: float, hi: float) -> FloatingPointRange:
-    return FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
+from terrasim_ros.node_params import PARAMETERS, _descriptor, default_physics_rate
 
 
-def _descriptor(description: str, *, read_only: bool = False, float_range=None,
-                int_range=None, additional: str = '', type_=None) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=description, read_only=read_only,
-                            additional_constraints=additional)
-    if type_ is not None:
-        d.type = type_
-    if float_range is not None:
-        d.floating_point_range = [_float_range(*float_range)]
-    if int_range is not None:
-        d.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1], step=1)]
-    return d
-
-
-def default_physics_rate() -> float:
-    """Physics rate (Hz) matching the engine's default time step."""
-    import inspect
-    from terrasim_ros.core import engine
-    dt = getattr(engine, 'DEFAULT_DT', None)
-    if dt is None:
-        param = inspect.signature(engine.Simulator).parameters.get('dt')
-        dt = param.default if param is not None and param.default is not inspect.Parameter.empty else 0.005
-    return round(1.0 / float(dt), 6)
-
-
-#: (name, default, descriptor kwargs).  ``physics_rate`` gets its default
-#: from the engine at start-up; the joint-order parameters from the rover.
-PARAMETERS = (
-    ('rover', 'el_dorado_ii', dict(
-        description='Rover: a shipped name (config/rovers/<name>.yaml) or a rover YAML path',
-        read_only=True)),
-    ('soil', 'toyoura_flat', dict(
-        description='Soil: a shipped name (config/soils/<name>.yaml) or a soil YAML path',
-        read_only=True)),
-    ('terrain', 'random:0', dict(
-        description="Terrain: 'flat', 'slope:<deg>', 'random:<seed>' or a DEM file path "
-                    '(change it at run time with ~/load_dem)',
-        read_only=True)),
-    ('initial_pose', [0.0, 0.0, 0.0], dict(
-        description='Initial pose [x m, y m, yaw rad] in odom_frame; the height comes from '
-                    'the terrain. Used at start-up and by ~/reset',
-        additional='3 finite numbers', type_=ParameterType.PARAMETER_DOUBLE_ARRAY)),
-    ('physics_rate', None, dict(
-        description='Physics steps per simulated second (Hz); the engine time step is '
-                    '1/physics_rate (stable: 50-10000 Hz, dt 1e-4 to 0.02 s)', read_only=True,
-        float_range=(50.0, 10000.0))),
-    ('publish_rate', 50.0, dict(
-        description='Publications per simulated second (Hz); rounded so that a whole number '
-                    'of physics steps lies between publications',
-        float_range=(1.0, 1000.0), additional='<= physics_rate')),
-    ('real_time_factor', 1.0, dict(
-        description='Simulated seconds per wall-clock second; 0 runs as fast as possible',
-        float_range=(0.0, 100.0))),
-    ('cmd_timeout', 0.5, dict(
-        description='Seconds of simulated time without a new cmd_vel after which the wheels '
-                    'are commanded to stop (steering holds; wheel and steering arrays never '
-                    'time out, as with forward_command_controller); 0 disables the timeout',
-        float_range=(0.0, 3600.0))),
-    ('cmd_vel_stamped', False, dict(
-        description='Subscribe to cmd_vel as geometry_msgs/TwistStamped instead of Twist',
-        read_only=True)),
-    ('odom_frame', 'odom', dict(description='Frame of the odometry pose', read_only=True)),
-    ('base_frame', 'base_link', dict(
-        description='Rover base frame (child frame of odometry)', read_only=True)),
-    ('publish_link_tf', True, dict(
-        description='Publish the URDF link transforms on /tf (movable joints) and /tf_static '
-                    '(fixed joints) from the simulated joint positions; false when '
-                    'robot_state_publisher does it', read_only=True)),
-    ('imu', True, dict(
-        description='Publish imu (sensor_msgs/Imu): specific force and angular rate at '
-                    'base_link with the noise and bias of the rover YAML\'s sensors.imu',
-        read_only=True)),
-    ('wheel_odom', True, dict(
-        description='Publish wheel_odom (nav_msgs/Odometry): dead reckoning from the wheel '
-                    'encoders (sensors.wheel_encoders of the rover YAML); drifts with slip',
-        read_only=True)),
-    ('record', False, dict(
-        description='Record a rosbag2 MCAP bag of everything published and every command '
-                    'received (same as ~/set_recording)')),
-    ('record_dir', 'bags', dict(
-        description='Directory in which new bags are created (one subdirectory per bag)')),
-    ('auto_reset', False, dict(
-        description='After a simulation error, reset to initial_pose and go on by itself '
-                    '(counted in diagnostics as auto_resets); false = stay in the error state '
-                    'until ~/reset')),
-)
-
-
-class SimulatorNode(Node):
+class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
     """The ``terrasim`` node: see the module docstring and docs/node.md."""
 
     def __init__(self, *, node_name: str = NODE_NAME, **kwargs):
@@ -483,153 +395,6 @@ class SimulatorNode(Node):
         self._mux.reject(error)
         self.get_logger().warning(error, throttle_duration_sec=2.0)
 
-    # ------------------------------------------------------------------ services
-    def _call_in_loop(self, func, timeout=10.0):
-        """Run ``func(sim)`` in the physics thread at a step boundary; return its result."""
-        done = threading.Event()
-        box = []
-        with self._lock:
-            self._requests.append((func, done, box))
-        self._wake.set()
-        if not done.wait(timeout):
-            raise TimeoutError(f'the physics thread did not answer within {timeout} s')
-        result, error = box[0]
-        if error is not None:
-            raise error
-        return result
-
-    def _srv_reset(self, request, response):
-        x, y, yaw = self._initial_pose
-
-        def do_reset(sim):
-            offset = self._time_offset + float(sim.time)
-            sim.reset(x, y, yaw)
-            self._time_offset = offset
-            self._mux.clear()
-            return self._fault.clear()
-        try:
-            cleared = self._call_in_loop(do_reset)
-        except Exception as exc:  # noqa: BLE001 - reported to the caller
-            response.success = False
-            response.message = f'reset failed: {exc}'
-            return response
-        self._wake.set()
-        response.success = True
-        response.message = f'reset to x={x:g} m, y={y:g} m, yaw={yaw:g} rad at t={self._sim_time:.3f} s'
-        if cleared:
-            response.message += ('; error cleared, ' +
-                                 ('still paused' if self._paused else 'running'))
-        return response
-
-    def _srv_inject_error(self, request, response):
-        """Test hook (TERRASIM_TEST_HOOKS=1): the next physics step raises a SimulationError."""
-        self._fault.inject = True
-        self._wake.set()
-        response.success = True
-        response.message = f'the next step fails: {INJECTED_CAUSE}'
-        return response
-
-    def _srv_set_paused(self, request, response):
-        self._paused = bool(request.data)
-        self._wake.set()
-        response.success = True
-        response.message = ('paused' if self._paused else 'running') + f' at t={self._sim_time:.3f} s'
-        return response
-
-    def _srv_step(self, request, response):
-        if self._fault.active:
-            response.success = False
-            response.message = (f'simulation stopped by an error {self._fault.message}; '
-                                f'call ~/reset first')
-            return response
-        if not self._paused:
-            response.success = False
-            response.message = 'not paused: call ~/set_paused true first'
-            return response
-        done = threading.Event()
-        with self._lock:
-            self._step_periods += 1
-            self._step_events.append(done)
-        self._wake.set()
-        if not done.wait(10.0):
-            response.success = False
-            response.message = 'the step did not complete within 10 s'
-            return response
-        if self._fault.active:
-            response.success = False
-            response.message = f'the step failed {self._fault.message}; call ~/reset'
-            return response
-        response.success = True
-        response.message = f'stepped to t={self._sim_time:.6f} s'
-        return response
-
-    def _srv_set_recording(self, request, response):
-        try:
-            path = self._start_recording() if request.data else self._stop_recording()
-        except RecordingError as exc:
-            response.success = False
-            response.message = f'recording failed: {exc}'
-            return response
-        response.success = True
-        response.message = str(path) if path is not None else 'not recording'
-        return response
-
-    def _srv_load_dem(self, request, response):
-        from terrasim_ros.core.terrain import (DEMDataError, DEMMetadataError,
-                                               DEMNotFoundError, load_dem)
-        from terrasim_ros.paths import resolve_package_url
-        url = request.map_url.strip()
-        log = self.get_logger()
-        with self._dem_lock:
-            try:
-                if not url:
-                    raise DEMNotFoundError('empty map_url')
-                try:
-                    path = resolve_package_url(url)
-                except (FileNotFoundError, ValueError) as exc:
-                    raise DEMNotFoundError(str(exc)) from exc
-                if not Path(path).is_file():
-                    raise DEMNotFoundError(f'DEM file not found: {path}')
-                dem = load_dem(path)       # this executor thread, not the physics thread
-                marker = self._rm.terrain_marker(dem, frame_id=self._odom_frame)
-                grid = self._rm.occupancy_grid_preview(dem, frame_id=self._odom_frame)
-            except self._rm.SnapshotError as exc:   # non-finite heights etc.
-                response.result = LoadMap.Response.RESULT_INVALID_MAP_DATA
-                log.error(f'load_dem {url!r}: {exc}')
-                return response
-            except DEMNotFoundError as exc:
-                response.result = LoadMap.Response.RESULT_MAP_DOES_NOT_EXIST
-                log.error(f'load_dem {url!r}: {exc}')
-                return response
-            except DEMMetadataError as exc:
-                response.result = LoadMap.Response.RESULT_INVALID_MAP_METADATA
-                log.error(f'load_dem {url!r}: {exc}')
-                return response
-            except DEMDataError as exc:
-                response.result = LoadMap.Response.RESULT_INVALID_MAP_DATA
-                log.error(f'load_dem {url!r}: {exc}')
-                return response
-            except (ValueError, OSError) as exc:
-                response.result = LoadMap.Response.RESULT_INVALID_MAP_DATA
-                log.error(f'load_dem {url!r}: {exc}')
-                return response
-            try:
-                self._call_in_loop(lambda sim: sim.set_terrain(dem))
-            except Exception as exc:  # noqa: BLE001 - the old terrain stays
-                response.result = LoadMap.Response.RESULT_UNDEFINED_FAILURE
-                log.error(f'load_dem {url!r}: could not place the rover on it: {exc}')
-                return response
-            self._dem = dem
-            grid.header.stamp = self._rm.stamp(self._sim_time)
-            grid.info.map_load_time = grid.header.stamp
-            marker.header.stamp = grid.header.stamp
-            self._publish_latched(self._rm.TERRAIN, marker)
-            response.map = grid
-            response.result = LoadMap.Response.RESULT_SUCCESS
-            self._recorder.custom_data_update(terrain=str(path))
-            log.info(f'load_dem: terrain is now {path} at t={self._sim_time:.3f} s')
-            return response
-
     # ------------------------------------------------------------------ publishing
     def _publish_latched_description(self):
         self._publish_latched(self._rm.ROBOT_DESCRIPTION, String(data=self._model.urdf_xml))
@@ -809,81 +574,6 @@ class SimulatorNode(Node):
         for done in events:
             done.set()
 
-    # ------------------------------------------------------------------ diagnostics
-    def _maybe_diagnostics(self, snap):
-        stats = self._stats
-        now = time.monotonic()
-        if now - stats.wall0 < 1.0:
-            return
-        dwall = now - stats.wall0
-        dsim = self._sim_time - stats.sim0
-        rtf = dsim / dwall
-        physics_rate = stats.steps / dwall
-        step_ms = 1e3 * stats.step_seconds / stats.steps if stats.steps else 0.0
-        target = self._rtf
-        status = DiagnosticStatus(name=f'{self.get_name()}: simulator',
-                                  hardware_id=self._model.name)
-        fault, rec = self._fault, self._recorder
-        if fault.active:
-            status.level = DiagnosticStatus.ERROR
-            status.message = f'simulation stopped {fault.message}; call ~/reset'
-        elif rec.error:
-            status.level = DiagnosticStatus.ERROR
-            status.message = rec.error
-        elif stats.paused:
-            status.level = DiagnosticStatus.OK
-            status.message = 'paused'
-        elif target > 0 and (stats.lagging or rtf < 0.9 * target):
-            status.level = DiagnosticStatus.WARN
-            status.message = (f'cannot keep up: running as fast as possible, real-time factor '
-                              f'{rtf:.3g} of {target:g}')
-        else:
-            status.level = DiagnosticStatus.OK
-            status.message = 'running' if target > 0 else 'running as fast as possible'
-        mux = self._mux
-        last = mux.last
-        values = {
-            'real_time_factor': f'{rtf:.4f}',
-            'real_time_factor_target': f'{target:g}',
-            'physics_rate': f'{physics_rate:.2f}',
-            'physics_rate_target': f'{self._param("physics_rate"):g}',
-            'step_time_ms': f'{step_ms:.4f}',
-            'sim_time': f'{self._sim_time:.6f}',
-            'command_age': f'{mux.age(self._sim_time):.3f}',
-            'command_source': last.source if last is not None else '',
-            'commands_accepted': str(mux.accepted),
-            'commands_rejected': str(mux.rejected),
-            'commands_clamped': str(mux.clamped),
-            'last_rejection': mux.last_error,
-            'paused': str(bool(stats.paused)).lower(),
-            'recording': str(rec.path) if rec.active else '',
-            'recording_error': rec.error,
-            'error': fault.message,
-            'error_clock_time': '' if fault.clock_time is None else f'{fault.clock_time:.6f}',
-            'auto_resets': str(fault.auto_resets),
-            'last_auto_reset_error': fault.last_auto_reset,
-        }
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        arr = DiagnosticArray(status=[status])
-        if snap is not None:
-            for i, name in enumerate(snap.wheel_names):
-                w = DiagnosticStatus(name=f'{self.get_name()}: wheel {name}',
-                                     hardware_id=self._model.name, level=DiagnosticStatus.OK,
-                                     message='')
-                f = snap.wheel_wrenches[i]
-                w.values = [KeyValue(key=k, value=f'{v:.5g}') for k, v in (
-                    ('slip', snap.slip[i]), ('skid_angle', snap.skid[i]),
-                    ('sinkage', snap.sinkage[i]), ('drawbar_pull', f[0]),
-                    ('side_force', f[1]), ('normal_force', f[2]),
-                    ('commanded_speed', snap.commanded_wheel_speeds[i]))]
-                arr.status.append(w)
-        arr.header.stamp = self._rm.stamp(self._sim_time)
-        self._diag_pub.publish(arr)
-        rec.write(self._rm.DIAGNOSTICS, arr, self._sim_time)
-        self._stats = _LoopStats(now, self._sim_time)
-        self._stats.paused = stats.paused
-        self._stats.achieved = (rtf, physics_rate, step_ms)
-
     # ------------------------------------------------------------------ shutdown
     def destroy_node(self):
         """Stop the physics thread, complete the bag, then destroy the node."""
@@ -915,19 +605,6 @@ class _StderrLog:
 
     def error(self, msg, **_):
         self._print('ERROR', msg)
-
-
-class _LoopStats:
-    """Counters of the physics loop over one diagnostics window."""
-
-    def __init__(self, wall0, sim0):
-        self.wall0 = wall0
-        self.sim0 = sim0
-        self.steps = 0
-        self.step_seconds = 0.0
-        self.lagging = False
-        self.paused = False
-        self.achieved = None
 
 
 #: GIL switch interval of the node process (s); CPython's default is 0.005.
