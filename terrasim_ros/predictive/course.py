@@ -155,13 +155,17 @@ class Tick:
 def run_headless(*, rtt: float = 2.56, ensemble: int = 16, horizon: float = 10.0,
                  tick_every: float = 4.0, t_first: float = 4.0, t_end: float = COURSE_SECONDS,
                  ensemble_dt: float = 0.01, dt: float = 0.005, exact: bool = False,
-                 true_map: bool = False, true_soil: bool = False, log=print) -> tuple:
+                 true_map: bool = False, true_soil: bool = False, calibrate: bool = True,
+                 observe_every: float = 0.5, log=print) -> tuple:
     """Play the course; return ``(true_run, ticks, predictor)``.
 
     ``rtt`` (s) split evenly into uplink and downlink; a tick every
     ``tick_every`` s from ``t_first`` while ``t_eff <= t_end - 0.1``;
     ``exact``: the predictor gets the true DEM and soil (and no noise);
-    ``true_map`` / ``true_soil``: only the map / only the soil (diagnosis).
+    ``true_map`` / ``true_soil``: only the map / only the soil (diagnosis);
+    ``calibrate``: online soil calibration (:mod:`.calibration`), fed the
+    delayed telemetry every ``observe_every`` s (as the predictor node at its
+    default 2 Hz sees it) between the ticks.
     """
     L_u = L_d = 0.5 * rtt
     events = course_events(t_end)
@@ -172,14 +176,19 @@ def run_headless(*, rtt: float = 2.56, ensemble: int = 16, horizon: float = 10.0
         log(f'true run stopped at {truth.times[-1]:.2f} s: {truth.error}')
     cfg = PredictorConfig(horizon=horizon, ensemble=1 if exact else ensemble, dt=dt, ensemble_dt=ensemble_dt,
                           soil_spread={} if exact else SOIL_SPREAD, dem_noise=0.0 if exact else DEM_NOISE,
-                          dem_correlation=1.0)
+                          dem_correlation=1.0, calibrate=calibrate)
     pred = Predictor(ROVER, TRUE_SOIL if exact or true_soil else operator_soil(),
                      fine if exact or true_map else coarse_dem(fine), cfg)
     hist = pred.new_history()
     ticks = []
     sent = 0
     now = t_first
+    t_obs = observe_every
     while now + L_u <= min(t_end, truth.times[-1]) - 0.1:
+        while calibrate and t_obs < now - 1e-9:       # the telemetry that arrived between ticks
+            if t_obs >= L_d:
+                pred.observe(Telemetry.from_snapshot(truth.at(t_obs - L_d)))
+            t_obs += observe_every
         while sent < len(events) and events[sent].stamp <= now + 1e-9:
             e = events[sent]
             hist.add(e.stamp, e.kind, e.values)
@@ -199,9 +208,14 @@ def run_headless(*, rtt: float = 2.56, ensemble: int = 16, horizon: float = 10.0
         log(f'  now={now:5.1f} s  model {t.err_model:.3f} m  dead-reckoning {t.err_deadreckoning:.3f} m  '
             f'delayed {t.err_delayed:.3f} m  inside={t.inside}  r={p.envelope_radius[p.i_eff]:.3f} m  '
             f'{1e3 * wall:.0f} ms ({len(pred.members)} members, {p.member_steps} steps)'
+            + (f'  soil x{fmt_factors(p.soil_factors)}' if p.soil_factors else '')
             + (f'  failed={int(p.failed.sum())} (first: {p.errors[0][:90]})' if p.failed.any() else ''))
         now += tick_every
     return truth, ticks, pred
+
+
+def fmt_factors(factors: dict) -> str:
+    return ' '.join(f'{k}={v:.3f}' for k, v in factors.items())
 
 
 def summary(ticks, rtt: float) -> dict:

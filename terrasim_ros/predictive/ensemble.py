@@ -165,6 +165,13 @@ class Members:
     ``ensemble`` (>= 1) members; ``soil_spread`` {key: relative sd} (keys of
     :data:`SOIL_KEYS`); ``dem_noise`` (m), ``dem_correlation`` (m); ``dt``
     (s) of the nominal member, ``ensemble_dt`` (s) of the others; ``seed``.
+
+    Each member keeps its standard-normal draws ``u`` (one per spread key,
+    clipped to [-2, 2]) and its map for the whole run, so that
+    :meth:`set_calibration` can re-centre the soils without reshuffling the
+    ensemble.  The engines are built once (and again only when a
+    calibration changes their soil), without settling: every rollout
+    installs its state with ``set_state``.
     """
 
     def __init__(self, rover, soil, terrain, *, ensemble: int = 1, soil_spread=None,
@@ -172,14 +179,68 @@ class Members:
                  ensemble_dt: Optional[float] = None, seed: int = 0):
         if int(ensemble) < 1:
             raise ValueError(f'ensemble must be >= 1 member, got {ensemble!r}')
-        nominal = Simulator(rover, soil, terrain, dt=dt)
+        nominal = Simulator(rover, soil, terrain, dt=dt, settle_time=0.0)
+        self.model, self.soil, self.terrain = nominal.model, nominal.soil, nominal.terrain
+        self.dt, self.ensemble_dt = float(dt), float(ensemble_dt or dt)
         self.sims = [nominal]
         rng = np.random.default_rng(seed)
-        spread = dict(soil_spread or {})
+        self.spread = dict(soil_spread or {})
+        for key in self.spread:
+            if key not in SOIL_KEYS:
+                raise ValueError(f'soil spread: unknown key {key!r} (known: {sorted(SOIL_KEYS)})')
+        self.draws = [{}]                 # member 0: nominal
+        self.dems = [nominal.terrain]
         for _ in range(1, int(ensemble)):
-            s = perturbed_soil(nominal.soil, spread, rng)
+            u = {k: float(np.clip(rng.standard_normal(), -2.0, 2.0)) for k in self.spread}
             d = noisy_dem(nominal.terrain, float(dem_noise), float(dem_correlation), rng)
-            self.sims.append(Simulator(nominal.model, s, d, dt=ensemble_dt or dt))
+            self.draws.append(u)
+            self.dems.append(d)
+            self.sims.append(Simulator(nominal.model, self._soil(u, {}), d, dt=self.ensemble_dt,
+                                       settle_time=0.0))
+        # draws for calibrated keys outside the spread (a separate stream: the spread's are unchanged)
+        self._extra = np.random.default_rng([int(seed), 1])
+        self.calibration = None
+
+    def _soil(self, u: dict, theta: dict):
+        """The soil of a member with draws ``u``: calibrated groups at ``exp(theta[key])``
+        x the operator's value, the others at ``1 + spread * u`` (>= 0.05) x it."""
+        changes = {}
+        for key, rel in self.spread.items():
+            if key in theta or key not in u:      # member 0 has no draws
+                continue
+            f = max(1.0 + float(rel) * u[key], 0.05)
+            for name in SOIL_KEYS[key]:
+                changes[name] = getattr(self.soil, name) * f
+        for key, th in theta.items():
+            for name in SOIL_KEYS[key]:
+                changes[name] = getattr(self.soil, name) * math.exp(float(th))
+        if not changes:
+            return self.soil
+        if 'friction_angle' in changes:
+            changes['friction_angle'] = min(changes['friction_angle'], math.radians(60.0))
+        return dataclasses.replace(self.soil, name=f'{self.soil.name}~', **changes)
+
+    def set_calibration(self, keys: Sequence[str], mean, cov) -> None:
+        """Re-centre the soils on a calibration (:mod:`.calibration`): ``keys`` soil groups,
+        ``mean`` (p,) and ``cov`` (p, p) of their log corrections.  Member 0 gets
+        ``exp(mean)``; member i ``exp(mean + L z_i)`` (``L L^T = cov``, ``z_i`` the member's
+        draws of those keys), the other groups as before.  Rebuilds the engines."""
+        keys = tuple(keys)
+        mean = np.asarray(mean, dtype=float).reshape(len(keys))
+        cov = np.asarray(cov, dtype=float).reshape(len(keys), len(keys))
+        L = np.linalg.cholesky(cov + 1e-15 * np.eye(len(keys)))
+        for i, u in enumerate(self.draws):
+            if i == 0:
+                theta = mean
+            else:
+                for k in keys:
+                    if k not in u:
+                        u[k] = float(np.clip(self._extra.standard_normal(), -2.0, 2.0))
+                theta = mean + L @ np.array([u[k] for k in keys])
+            soil = self._soil(u, dict(zip(keys, theta)))
+            self.sims[i] = Simulator(self.model, soil, self.dems[i],
+                                     dt=self.dt if i == 0 else self.ensemble_dt, settle_time=0.0)
+        self.calibration = (keys, mean.copy(), cov.copy())
 
     def __len__(self) -> int:
         return len(self.sims)

@@ -29,6 +29,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from terrasim_ros.core.dynamics import forward_kinematics, state_at_rest
+from terrasim_ros.predictive.calibration import CalibrationConfig, Calibrator
 from terrasim_ros.predictive.commands import CommandHistory, Schedule, make_event
 from terrasim_ros.predictive.ensemble import Members, RolloutRequest, SerialBackend
 from terrasim_ros.predictive.telemetry import Telemetry, state_from_telemetry
@@ -52,7 +53,9 @@ class PredictorConfig:
     member's horizontal speed stays below ``stall_fraction`` of its
     commanded rim speed (> ``stall_min_speed`` m/s) for ``stall_time`` s, or
     it fails; ``stale_after`` (s) telemetry age beyond the downlink delay that
-    marks a prediction stale.
+    marks a prediction stale.  ``calibrate``: estimate soil corrections online
+    from the telemetry (:mod:`.calibration`, settings ``calibration``) and
+    centre the ensemble on them.
     """
     horizon: float = 10.0
     sample_dt: float = 0.1
@@ -73,6 +76,8 @@ class PredictorConfig:
     slip_time: float = 0.5
     stale_after: float = 1.0
     seed: int = 0
+    calibrate: bool = False
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
 
 
 @dataclass
@@ -117,7 +122,10 @@ class Prediction:
     ``effect_pose`` (7,) and ``effect_twist`` (6,) (base frame) at ``t_eff``;
     ``envelope_radius`` (k,) m about the nominal xy; ``failed`` (N,) bool;
     ``risk``; ``stale`` (telemetry older than the downlink delay + ``stale_after``);
-    ``wall_s`` (s) the tick's wall time; ``member_steps`` engine steps run.
+    ``wall_s`` (s) the tick's wall time; ``member_steps`` engine steps run;
+    ``calibration`` the tick's :class:`~.calibration.CalibrationUpdate` (None
+    when not calibrating) and ``soil_factors`` {key: factor} the calibrated
+    corrections of the operator's soil in force for this tick.
     """
     now: float
     t_tel: float
@@ -134,6 +142,8 @@ class Prediction:
     wall_s: float
     member_steps: int
     errors: tuple = ()
+    calibration: object = None
+    soil_factors: dict = field(default_factory=dict)
 
     @property
     def nominal(self) -> np.ndarray:
@@ -222,6 +232,19 @@ class Predictor:
         self.model = self.members.nominal.model
         self.backend = backend or SerialBackend()
         self.stability_limit = static_stability_limit(self.model)
+        self.calibrator = None
+        if config.calibrate:
+            self.calibrator = Calibrator(self.model, self.members.soil, self.members.terrain,
+                                         config.calibration, spread=config.soil_spread,
+                                         dt=config.ensemble_dt or config.dt)
+
+    def observe(self, telemetry: Telemetry) -> bool:
+        """Offer a telemetry sample to the calibration between ticks (every tick offers
+        its own); False when not calibrating or not newer than the newest sample.
+        Raises :class:`TelemetryError` for an unusable sample."""
+        tel = telemetry.validated()
+        state_from_telemetry(self.model, tel)          # unknown joints etc. raise here
+        return self.calibrator.observe(tel) if self.calibrator is not None else False
 
     def new_history(self, keep: float = 60.0) -> CommandHistory:
         return CommandHistory(nw=len(self.model.wheels), ns=len(self.model.steering), keep=keep)
@@ -254,6 +277,13 @@ class Predictor:
         t_tel = tel.stamp
         t_eff = max(float(now) + float(uplink), t_tel)
         events = history.events if isinstance(history, CommandHistory) else tuple(history)
+        cal = None
+        if self.calibrator is not None and not plan:
+            self.calibrator.observe(tel)
+            cal = self.calibrator.update(events, float(uplink), timeout=cfg.cmd_timeout)
+            if cal.n > 0:                            # the estimate changed
+                self.members.set_calibration(self.calibrator.keys, self.calibrator.mean,
+                                             self.calibrator.cov)
         schedule = Schedule.from_events(events, uplink, timeout=cfg.cmd_timeout, timeout_until=t_eff)
         if plan:
             nw, ns = len(self.model.wheels), len(self.model.steering)
@@ -284,7 +314,8 @@ class Predictor:
         return Prediction(float(now), t_tel, t_eff, times, i_eff, poses, results[0].twist[i_eff].copy(),
                           radius, failed, risk, age > expected + cfg.stale_after, age,
                           time.perf_counter() - wall0, int(sum(r.steps for r in results)),
-                          tuple(r.error for r in results if r.error))
+                          tuple(r.error for r in results if r.error), cal,
+                          self.calibrator.factors() if self.calibrator is not None else {})
 
     def what_if(self, telemetry: Telemetry, history, now: float, uplink: float, plan: Sequence, *,
                 horizon: float = 0.0, downlink: Optional[float] = None) -> Prediction:
