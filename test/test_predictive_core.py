@@ -243,8 +243,12 @@ def test_ensemble_envelope_and_what_if(true_run):
     for p in (go, stop):
         for m in range(3):
             if not p.failed[m]:
-                d = np.hypot(*(p.poses[m, :, :2] - p.poses[0, :, :2]).T)
+                # members step at ensemble_dt: their spread is about the reference
+                # (member 0's soil and map at ensemble_dt), which then exists
+                centre = p.reference if m else p.poses[0]
+                d = np.hypot(*(p.poses[m, :, :2] - centre[:, :2]).T)
                 assert np.all(d <= p.envelope_radius + 1e-12)
+        assert p.reference is not None and p.reference.shape == p.poses[0].shape
         assert np.all(p.envelope_radius >= 0.02)
     travel = lambda p: float(np.hypot(*(p.path[-1, :2] - p.path[0, :2])))  # noqa: E731
     assert travel(go) > 0.2 > 0.05 > travel(stop)

@@ -82,7 +82,8 @@ class CalibrationConfig:
     the coarse map); ``yaw_length`` (m/rad); ``min_travel`` (m);
     ``fd_step`` (-) in theta; ``max_step_sd``, ``bound_sd``, ``min_sd`` (prior sd);
     ``forget_time`` (s, inf = static soil); ``dt`` (s) engine step of the
-    replays (None = the predictor's ``ensemble_dt`` or ``dt``); ``keep`` (s)
+    replays (None = the nominal member's ``dt``: a replay at another step
+    would fold that step's own bias into the soil estimate); ``keep`` (s)
     of telemetry buffered.
     """
     keys: tuple = ('phi', 'k')

@@ -29,6 +29,9 @@ from terrasim_ros.core.engine import SimulationError, Simulator
 from terrasim_ros.core.terrain import DEM
 from terrasim_ros.predictive.commands import Schedule, ScheduleCursor
 
+#: member id of the spread reference (:meth:`Members.engine`)
+REFERENCE = -1
+
 #: relative spread keys -> Soil fields they scale (K_s scales k_c and k_phi together)
 SOIL_KEYS = {'K_s': ('k_c', 'k_phi'), 'n0': ('n0',), 'n1': ('n1',), 'c': ('cohesion',),
              'phi': ('friction_angle',), 'k': ('k', 'k_y')}
@@ -200,6 +203,26 @@ class Members:
         # draws for calibrated keys outside the spread (a separate stream: the spread's are unchanged)
         self._extra = np.random.default_rng([int(seed), 1])
         self.calibration = None
+        self.reference = self._reference()
+
+    def _reference(self) -> Optional[Simulator]:
+        """Member 0's soil and map at ``ensemble_dt``: the spread reference (see
+        :meth:`engine`), when members 1.. step at another dt than member 0."""
+        if len(self.sims) < 2 or abs(self.ensemble_dt - self.dt) < 1e-12:
+            return None
+        return Simulator(self.model, self.sims[0].soil, self.dems[0], dt=self.ensemble_dt,
+                         settle_time=0.0)
+
+    def engine(self, member: int) -> Simulator:
+        """The Simulator of ``member``; :data:`REFERENCE` = the spread reference: member 0's
+        soil and map stepped at ``ensemble_dt``, so that the envelope measures the members'
+        spread against a run at their own step and the step's own bias (member 0 steps
+        at ``dt``) does not enter it."""
+        if member == REFERENCE:
+            if self.reference is None:
+                raise ValueError('no spread reference: members 1.. step at the nominal dt')
+            return self.reference
+        return self.sims[member]
 
     def _soil(self, u: dict, theta: dict):
         """The soil of a member with draws ``u``: calibrated groups at ``exp(theta[key])``
@@ -241,6 +264,7 @@ class Members:
             self.sims[i] = Simulator(self.model, soil, self.dems[i],
                                      dt=self.dt if i == 0 else self.ensemble_dt, settle_time=0.0)
         self.calibration = (keys, mean.copy(), cov.copy())
+        self.reference = self._reference()
 
     def __len__(self) -> int:
         return len(self.sims)
@@ -256,4 +280,4 @@ class SerialBackend:
     name = 'serial'
 
     def run(self, members: Members, requests: Sequence[RolloutRequest]) -> list:
-        return [rollout(members.sims[r.member], r) for r in requests]
+        return [rollout(members.engine(r.member), r) for r in requests]

@@ -18,6 +18,15 @@ over both.  The nominal member gives the committed path, the predicted path
 and the pose at ``t_eff``.  The envelope at each sample time is a disc around
 the nominal position of radius ``max_i |p_i - p_0| + envelope_margin``
 (members that failed are excluded from the spread and counted in the risk).
+When members 1.. step at ``ensemble_dt`` != ``dt``, ``p_0`` in that spread
+is the *spread reference*, member 0's soil and map stepped at
+``ensemble_dt`` (one more rollout), so that the envelope measures the
+soil and map uncertainty and not the step's own bias.
+
+With ``calibrate`` the tick first updates the online soil calibration
+(:mod:`.calibration`) from the telemetry that arrived since the last one
+(:meth:`Predictor.observe` and the tick's own sample) and re-centres the
+ensemble on it.
 """
 from __future__ import annotations
 
@@ -31,7 +40,7 @@ import numpy as np
 from terrasim_ros.core.dynamics import forward_kinematics, state_at_rest
 from terrasim_ros.predictive.calibration import CalibrationConfig, Calibrator
 from terrasim_ros.predictive.commands import CommandHistory, Schedule, make_event
-from terrasim_ros.predictive.ensemble import Members, RolloutRequest, SerialBackend
+from terrasim_ros.predictive.ensemble import REFERENCE, Members, RolloutRequest, SerialBackend
 from terrasim_ros.predictive.telemetry import Telemetry, state_from_telemetry
 
 
@@ -125,7 +134,9 @@ class Prediction:
     ``wall_s`` (s) the tick's wall time; ``member_steps`` engine steps run;
     ``calibration`` the tick's :class:`~.calibration.CalibrationUpdate` (None
     when not calibrating) and ``soil_factors`` {key: factor} the calibrated
-    corrections of the operator's soil in force for this tick.
+    corrections of the operator's soil in force for this tick; ``reference``
+    (k, 7) the spread reference (member 0's soil and map at ``ensemble_dt``)
+    when members 1.. step at another dt than member 0, else None.
     """
     now: float
     t_tel: float
@@ -144,6 +155,7 @@ class Prediction:
     errors: tuple = ()
     calibration: object = None
     soil_factors: dict = field(default_factory=dict)
+    reference: Optional[np.ndarray] = None
 
     @property
     def nominal(self) -> np.ndarray:
@@ -236,7 +248,7 @@ class Predictor:
         if config.calibrate:
             self.calibrator = Calibrator(self.model, self.members.soil, self.members.terrain,
                                          config.calibration, spread=config.soil_spread,
-                                         dt=config.ensemble_dt or config.dt)
+                                         dt=config.dt)
 
     def observe(self, telemetry: Telemetry) -> bool:
         """Offer a telemetry sample to the calibration between ticks (every tick offers
@@ -299,23 +311,34 @@ class Predictor:
                                 schedule.timeout_until).extended(extra)
         times = self._grid(t_tel, t_eff, t_eff + horizon)
         i_eff = int(np.flatnonzero(np.isclose(times, t_eff, atol=1e-9))[0])
-        reqs = [RolloutRequest(m, state, extras, t_tel, schedule, times)
-                for m in range(len(self.members))]
-        results = self.backend.run(self.members, reqs)
+        ids = list(range(len(self.members)))
+        if self.members.reference is not None:
+            ids.append(REFERENCE)
+        results = self.backend.run(self.members, [RolloutRequest(m, state, extras, t_tel, schedule, times)
+                                                  for m in ids])
+        ref = results.pop() if ids[-1] == REFERENCE else None
         poses = np.stack([r.pose for r in results])
         failed = np.array([math.isfinite(r.failed_at) for r in results])
         ok = ~failed
         ok[0] = True
+        # spread about the nominal; members 1.. against the reference at their own dt
         dev = np.hypot(poses[ok, :, 0] - poses[0, None, :, 0], poses[ok, :, 1] - poses[0, None, :, 1])
+        if ref is not None and not math.isfinite(ref.failed_at):
+            ok[0] = False
+            dev = np.vstack([np.zeros((1, len(times))),
+                             np.hypot(poses[ok, :, 0] - ref.pose[None, :, 0],
+                                      poses[ok, :, 1] - ref.pose[None, :, 1])])
         radius = dev.max(axis=0) + cfg.envelope_margin
         risk = self._risk(results, times, float(now))
         age = float(now) - t_tel
         expected = float(uplink if downlink is None else downlink)
         return Prediction(float(now), t_tel, t_eff, times, i_eff, poses, results[0].twist[i_eff].copy(),
                           radius, failed, risk, age > expected + cfg.stale_after, age,
-                          time.perf_counter() - wall0, int(sum(r.steps for r in results)),
+                          time.perf_counter() - wall0,
+                          int(sum(r.steps for r in results)) + (ref.steps if ref is not None else 0),
                           tuple(r.error for r in results if r.error), cal,
-                          self.calibrator.factors() if self.calibrator is not None else {})
+                          self.calibrator.factors() if self.calibrator is not None else {},
+                          None if ref is None else ref.pose)
 
     def what_if(self, telemetry: Telemetry, history, now: float, uplink: float, plan: Sequence, *,
                 horizon: float = 0.0, downlink: Optional[float] = None) -> Prediction:
