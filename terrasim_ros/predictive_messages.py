@@ -155,6 +155,14 @@ def risk_status(pred, name: str, hardware_id: str, *, uplink: float, downlink: f
         'envelope_radius_at_effect': f'{float(pred.envelope_radius[pred.i_eff]):.4f}',
         'predict_ms': f'{1e3 * pred.wall_s:.1f}', 'engine_steps': str(pred.member_steps),
     }
+    for key, f in (getattr(pred, 'soil_factors', None) or {}).items():
+        values[f'soil_factor_{key}'] = f'{f:.4f}'          # online calibration (x operator's soil)
+    cal = getattr(pred, 'calibration', None)
+    if cal is not None:
+        for key, sd in zip(pred.soil_factors, cal.sd):
+            values[f'soil_factor_{key}_log_sd'] = f'{float(sd):.4f}'
+        values['calibration'] = cal.skipped or (f'updated from {cal.t0:.2f}-{cal.t1:.2f} s, '
+                                                f'misfit {cal.cost0:.3g}')
     values.update(extra or {})
     return DiagnosticStatus(level=level, name=name, message=msg, hardware_id=hardware_id,
                             values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])

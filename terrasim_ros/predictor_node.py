@@ -51,6 +51,7 @@ from visualization_msgs.msg import MarkerArray
 from terrasim_ros import predictive_messages as pm
 from terrasim_ros.predictive import Predictor, PredictorConfig
 from terrasim_ros.predictive.commands import STEERING, TWIST, WHEELS, CommandHistoryError
+from terrasim_ros.predictive.ensemble import RolloutAborted
 from terrasim_ros.predictive.telemetry import TelemetryError
 
 NODE_NAME = 'terrasim_predictor'
@@ -83,6 +84,10 @@ PARAMETERS = (
     ('odom_frame', 'odom', 'Frame of the published paths'),
     ('base_frame', 'base_link', 'child_frame_id of predicted/odom'),
     ('seed', 0, 'Seed of the ensemble perturbations'),
+    ('calibrate', True, 'Calibrate the soil (phi, k) online from the telemetry and centre the '
+                        'ensemble on the estimate'),
+    ('calibration_every', 0.25, 'Seconds of telemetry stamp between the samples kept for the '
+                                'calibration'),
 )
 
 
@@ -105,7 +110,7 @@ class PredictorNode(Node):
             dem_correlation=float(p('dem_correlation')), dt=float(p('dt')),
             ensemble_dt=float(p('ensemble_dt')), cmd_timeout=float(p('cmd_timeout')),
             envelope_margin=float(p('envelope_margin')), stale_after=float(p('stale_after')),
-            seed=int(p('seed')))
+            seed=int(p('seed')), calibrate=bool(p('calibrate')))
         self.get_logger().info(f'loading {p("rover")} / {p("soil")} / {p("terrain")}, '
                                f'{cfg.ensemble} member(s)')
         self.predictor = Predictor(p('rover'), p('soil'), p('terrain'), cfg)
@@ -117,6 +122,8 @@ class PredictorNode(Node):
         self._joints = None
         self._wheels = {'sinkage': {}, 'slip': {}, 'skid_angle': {}}
         self._ages = deque(maxlen=20)
+        self._samples = deque(maxlen=400)       # telemetry for the calibration, drained by the tick
+        self._t_sample = -math.inf
         self.counts = dict(telemetry=0, telemetry_rejected=0, out_of_order=0, commands=0,
                            commands_rejected=0, ticks=0, tick_errors=0, what_if=0, what_if_rejected=0)
         self.last_error = ''
@@ -212,6 +219,15 @@ class PredictorNode(Node):
             self._odom = msg
             self.counts['telemetry'] += 1
             self._ages.append(self._now() - t)
+            keep = self.predictor.calibrator is not None and \
+                t >= self._t_sample + float(self._p('calibration_every')) - 1e-9
+            if keep:
+                self._t_sample = t
+        if keep:
+            tel = self._telemetry()
+            if tel is not None:
+                with self._lock:
+                    self._samples.append(tel)
 
     def _on_joints(self, msg: JointState):
         t = pm.seconds(msg.header.stamp)
@@ -271,8 +287,17 @@ class PredictorNode(Node):
                 return
             with self._lock:
                 events = self.history.events
+                samples = list(self._samples)
+                self._samples.clear()
+            for sample in samples:              # the telemetry since the last tick
+                try:
+                    self.predictor.observe(sample)
+                except (TelemetryError, ValueError):
+                    pass                          # the tick's own sample reports it
             pred = self.predictor.predict(tel, events, now, uplink, horizon=float(self._p('horizon')),
                                           downlink=downlink)
+        except RolloutAborted:
+            return                              # shutting down
         except (TelemetryError, ValueError) as exc:
             with self._lock:
                 self.counts['tick_errors'] += 1
@@ -374,6 +399,7 @@ def main(args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        node.predictor.abort()          # a tick in progress ends at its next sample
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -238,6 +238,8 @@ def test_end_to_end_through_relays(tmp_path, ros_env):
         st = _wait_status(probe, '/operator/diagnostics', 'prediction', lambda s: 'predict_ms' in _values(s))
         v = _values(st)
         down_lat = float(v['downlink_latency'])
+        # online soil calibration is on by default: its corrections are in the status
+        assert 0.3 < float(v['soil_factor_phi']) < 3 and 0.3 < float(v['soil_factor_k']) < 3, v
         # auto: the measured odom age (the predictor's /clock may trail the relay's a little)
         assert L - 0.1 <= down_lat < L + 0.5, v
         for p, truth in good:

@@ -126,7 +126,8 @@ def _yaw(q) -> float:
 class CalibrationUpdate:
     """One window's update: ``t0``, ``t1`` (s) the window; ``mean``, ``sd`` (p,)
     after it; ``cost0`` = |r(mean_before)|^2 / n; ``n`` residuals; ``wall_s``;
-    ``skipped`` the reason if no update was made ('' = updated)."""
+    ``skipped`` the reason if no update was made ('' = updated); ``steps``
+    engine steps of its replays."""
     t0: float
     t1: float
     mean: np.ndarray
@@ -135,6 +136,7 @@ class CalibrationUpdate:
     n: int
     wall_s: float
     skipped: str = ''
+    steps: int = 0
 
 
 class Calibrator:
@@ -142,11 +144,12 @@ class Calibrator:
 
     ``Calibrator(model, soil, terrain, config, *, spread, dt)``: the operator's
     rover model, soil and map, a :class:`CalibrationConfig`, the predictor's
-    ``soil_spread`` (prior sd fallback) and engine step.
+    ``soil_spread`` (prior sd fallback) and engine step; ``abort`` an optional
+    callable that stops a replay (:class:`~.ensemble.RolloutAborted`).
     """
 
     def __init__(self, model, soil, terrain, config: CalibrationConfig = CalibrationConfig(), *,
-                 spread: Optional[dict] = None, dt: float = 0.01):
+                 spread: Optional[dict] = None, dt: float = 0.01, abort=None):
         cfg = config
         for k in cfg.keys:
             if k not in SOIL_KEYS:
@@ -165,7 +168,9 @@ class Calibrator:
         self._buffer: list[Telemetry] = []
         self._t_used = -math.inf          # end of the last window used (s)
         self._t_cov = None                # time the covariance refers to (s)
+        self._steps = 0                   # replay steps of the current update
         self.updates: list[CalibrationUpdate] = []
+        self.abort = abort                # callable polled by the replays (RolloutAborted)
 
     # ------------------------------------------------------------ state
     @property
@@ -216,7 +221,8 @@ class Calibrator:
                         dt=self.dt, settle_time=0.0)
         st, ex = state_from_telemetry(self.model, start)
         times = np.array([s.stamp for s in obs])
-        res = rollout(sim, RolloutRequest(0, st, ex, start.stamp, schedule, times))
+        res = rollout(sim, RolloutRequest(0, st, ex, start.stamp, schedule, times, self.abort))
+        self._steps += res.steps
         if math.isfinite(res.failed_at):
             raise SimulationError(sim.steps, sim.time, res.error)
         r = []
@@ -237,9 +243,11 @@ class Calibrator:
         win, why = self._window()
         p = len(self.keys)
 
+        self._steps = 0
+
         def record(t0, t1, cost, n, skipped):
             return CalibrationUpdate(t0, t1, self.mean.copy(), self.sd, cost, n,
-                                     time.perf_counter() - wall0, skipped)
+                                     time.perf_counter() - wall0, skipped, self._steps)
         if win is None:
             return record(math.nan, math.nan, math.nan, 0, why)
         start, obs = win

@@ -83,6 +83,13 @@ def operator_soil():
         cohesion=s.cohesion * (1 + e['c']), k=s.k * (1 + e['k']), k_y=s.k_y * (1 + e['k']))
 
 
+def true_factors(keys) -> dict:
+    """{key: true / operator value} of the soil groups ``keys`` (what a calibration should find)."""
+    from terrasim_ros.predictive.ensemble import SOIL_KEYS
+    t, o = load_soil(TRUE_SOIL), operator_soil()
+    return {k: getattr(t, SOIL_KEYS[k][0]) / getattr(o, SOIL_KEYS[k][0]) for k in keys}
+
+
 def operator_command(t: float) -> tuple:
     """The scripted operator's cmd_vel ``(v_x m/s, w_z rad/s)`` at send time ``t`` (s)."""
     if t < 12.0:

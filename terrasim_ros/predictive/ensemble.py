@@ -73,16 +73,23 @@ def noisy_dem(dem: DEM, sigma: float, correlation: float, rng: np.random.Generat
     return DEM(np.asarray(dem.heights) + h, dem.origin, dem.resolution, source=f'{dem.source}~noise')
 
 
+class RolloutAborted(RuntimeError):
+    """A rollout stopped because its ``abort`` callable said so (e.g. the node shuts down)."""
+
+
 @dataclass(frozen=True)
 class RolloutRequest:
     """One member's task: start at ``state``/``extras`` at rover time ``t0`` (s),
-    follow ``schedule`` and sample at ``times`` (k,) s (>= t0, ascending)."""
+    follow ``schedule`` and sample at ``times`` (k,) s (>= t0, ascending);
+    ``abort``: optional callable polled at every sample, True raises
+    :class:`RolloutAborted`."""
     member: int
     state: object
     extras: dict
     t0: float
     schedule: Schedule
     times: np.ndarray
+    abort: Optional[object] = None
 
 
 @dataclass
@@ -139,6 +146,8 @@ def rollout(sim: Simulator, req: RolloutRequest) -> RolloutResult:
         out.commanded_speed[i] = float(np.mean(np.abs(snap.commanded_wheel_speeds) * r))
 
     for i, t in enumerate(out.times):
+        if req.abort is not None and req.abort():
+            raise RolloutAborted(f'member {req.member}: rollout aborted at {req.t0 + n_done * dt:.2f} s')
         target = int(round((t - req.t0) / dt))
         if math.isfinite(out.failed_at):
             out.pose[i], out.twist[i] = out.pose[i - 1] if i else 0.0, 0.0

@@ -31,6 +31,7 @@ ensemble on it.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
@@ -136,7 +137,9 @@ class Prediction:
     when not calibrating) and ``soil_factors`` {key: factor} the calibrated
     corrections of the operator's soil in force for this tick; ``reference``
     (k, 7) the spread reference (member 0's soil and map at ``ensemble_dt``)
-    when members 1.. step at another dt than member 0, else None.
+    when members 1.. step at another dt than member 0, else None;
+    ``calibration_s`` (s) of ``wall_s`` spent on the calibration update and
+    on rebuilding the members on it.
     """
     now: float
     t_tel: float
@@ -156,6 +159,7 @@ class Prediction:
     calibration: object = None
     soil_factors: dict = field(default_factory=dict)
     reference: Optional[np.ndarray] = None
+    calibration_s: float = 0.0
 
     @property
     def nominal(self) -> np.ndarray:
@@ -244,11 +248,17 @@ class Predictor:
         self.model = self.members.nominal.model
         self.backend = backend or SerialBackend()
         self.stability_limit = static_stability_limit(self.model)
+        self._abort = threading.Event()
         self.calibrator = None
         if config.calibrate:
             self.calibrator = Calibrator(self.model, self.members.soil, self.members.terrain,
                                          config.calibration, spread=config.soil_spread,
-                                         dt=config.dt)
+                                         dt=config.dt, abort=self._abort.is_set)
+
+    def abort(self) -> None:
+        """Stop a tick in progress (from another thread, e.g. at shutdown): its rollouts
+        raise :class:`~.ensemble.RolloutAborted`, and so does every later tick."""
+        self._abort.set()
 
     def observe(self, telemetry: Telemetry) -> bool:
         """Offer a telemetry sample to the calibration between ticks (every tick offers
@@ -289,13 +299,15 @@ class Predictor:
         t_tel = tel.stamp
         t_eff = max(float(now) + float(uplink), t_tel)
         events = history.events if isinstance(history, CommandHistory) else tuple(history)
-        cal = None
+        cal, cal_s = None, 0.0
         if self.calibrator is not None and not plan:
+            cal0 = time.perf_counter()
             self.calibrator.observe(tel)
             cal = self.calibrator.update(events, float(uplink), timeout=cfg.cmd_timeout)
             if cal.n > 0:                            # the estimate changed
                 self.members.set_calibration(self.calibrator.keys, self.calibrator.mean,
                                              self.calibrator.cov)
+            cal_s = time.perf_counter() - cal0
         schedule = Schedule.from_events(events, uplink, timeout=cfg.cmd_timeout, timeout_until=t_eff)
         if plan:
             nw, ns = len(self.model.wheels), len(self.model.steering)
@@ -314,8 +326,8 @@ class Predictor:
         ids = list(range(len(self.members)))
         if self.members.reference is not None:
             ids.append(REFERENCE)
-        results = self.backend.run(self.members, [RolloutRequest(m, state, extras, t_tel, schedule, times)
-                                                  for m in ids])
+        results = self.backend.run(self.members, [RolloutRequest(m, state, extras, t_tel, schedule, times,
+                                                                 self._abort.is_set) for m in ids])
         ref = results.pop() if ids[-1] == REFERENCE else None
         poses = np.stack([r.pose for r in results])
         failed = np.array([math.isfinite(r.failed_at) for r in results])
@@ -338,7 +350,7 @@ class Predictor:
                           int(sum(r.steps for r in results)) + (ref.steps if ref is not None else 0),
                           tuple(r.error for r in results if r.error), cal,
                           self.calibrator.factors() if self.calibrator is not None else {},
-                          None if ref is None else ref.pose)
+                          None if ref is None else ref.pose, cal_s)
 
     def what_if(self, telemetry: Telemetry, history, now: float, uplink: float, plan: Sequence, *,
                 horizon: float = 0.0, downlink: Optional[float] = None) -> Prediction:
