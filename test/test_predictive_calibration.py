@@ -174,3 +174,17 @@ def test_members_recentre_on_the_calibration():
         assert s.k_phi == before[i].k_phi                           # K_s draw unchanged
         assert s.k_y / base.k_y == pytest.approx(s.k / base.k, rel=1e-12)
     assert mem.reference is None                                    # one dt for all members
+
+
+def test_abort_stops_a_tick(flat_run):
+    """Predictor.abort (the node calls it at shutdown) makes the rollouts raise
+    RolloutAborted instead of running the tick to its end."""
+    from terrasim_ros.predictive.ensemble import RolloutAborted
+    snaps, events = flat_run['snaps'], flat_run['events']
+    pred = Predictor(ROVER, 'toyoura_flat', 'random:3', PredictorConfig(horizon=0.5, ensemble=1))
+    tel = Telemetry.from_snapshot(snaps[int(round(2.0 / 0.005))])
+    p = pred.predict(tel, events[:30], 3.0, L_U)
+    assert p.member_steps > 0
+    pred.abort()
+    with pytest.raises(RolloutAborted):
+        pred.predict(tel, events[:30], 3.0, L_U)
