@@ -7,6 +7,8 @@ ROS-free core (imports no rclpy):
 - :mod:`.telemetry`: one telemetry sample and its conversion to a ``RoverState``;
 - :mod:`.ensemble`: perturbed soil / DEM members, the rollout of one member
   and the rollout backend (serial today; a batched backend slots in);
+- :mod:`.calibration`: online soil calibration (phi, k) from the delayed
+  telemetry, which re-centres the ensemble;
 - :mod:`.predictor`: the predictor (committed window, horizon, envelope, risk)
   and the one-call what-if;
 - :mod:`.baselines`: kinematic dead reckoning (unicycle), the usual baseline.

@@ -12,6 +12,12 @@ pose and the risk quantities on a time grid.  A SimulationError ends the
 member's rollout: it is marked failed (immobilised from that time on), and
 its last good pose is held.
 
+With an online calibration (:mod:`.calibration`),
+:meth:`Members.set_calibration` re-centres the soils: member 0 on the
+estimate, the others drawn from its covariance.  When members 1.. step at
+``ensemble_dt`` != ``dt``, :meth:`Members.engine` (:data:`REFERENCE`) is
+member 0's soil and map at ``ensemble_dt``, the reference of the spread.
+
 :class:`SerialBackend` runs the members one after the other in this process.
 A batched backend (issue 10) implements the same ``run(requests)`` and slots
 in through ``Predictor(backend=...)``.
