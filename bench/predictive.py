@@ -42,10 +42,11 @@ from terrasim_ros.predictive import course
 
 
 def engine_rate(seconds: float, dt: float) -> float:
-    """Engine steps per wall second on the operator's map (one member, driving)."""
+    """Engine steps per wall second on the operator's map (one member, driving at
+    0.12 m/s after 1 s of spin-up, as the members do)."""
     sim = Simulator(course.ROVER, course.operator_soil(), course.coarse_dem(course.true_dem()), dt=dt)
     sim.set_body_twist(0.12, 0.0)
-    sim.step(20)
+    sim.step(int(round(1.0 / dt)))
     n = int(round(seconds / dt))
     t0 = time.perf_counter()
     sim.step(n)
@@ -104,6 +105,9 @@ def main(argv=None) -> int:
               f'(incl. rebuilding the members on the estimate)')
     print(f'engine steps per tick {steps:.0f} (rollouts) + {cal_steps:.0f} (calibration)')
     print(f'engine step rate      {rate:.0f} steps/s (reference, same machine, same run)')
+    roll_ms = s['predict_ms'] - cal_ms
+    print(f'rollout step cost     {roll_ms / max(steps, 1):.2f} ms per step in the ticks '
+          f'({roll_ms:.0f} ms of rollouts per tick); reference {1e3 / rate:.2f} ms')
     expect = 1e3 * (steps + cal_steps) / rate
     print(f'expected tick time    {expect:.0f} ms from the step rate; measured '
           f'{s["predict_ms"]:.0f} ms (ratio {s["predict_ms"] / expect:.2f})')
