@@ -94,8 +94,9 @@ def main(argv=None) -> int:
           f'committed window {a.rtt:g} s, member dt {pred.config.dt:g} s / '
           f'{pred.config.ensemble_dt or pred.config.dt:g} s'
           f'{", + spread reference" if pred.members.reference is not None else ""})')
-    print(f'envelope radius       median {np.median([t.prediction.envelope_radius[t.prediction.i_eff] for t in ticks]):.3f} m '
-          f'at t_eff; failed members per tick {[int(t.prediction.failed.sum()) for t in ticks]}')
+    r_eff = [t.prediction.envelope_radius[t.prediction.i_eff] for t in ticks]
+    print(f'envelope radius       median {np.median(r_eff):.3f} m at t_eff; '
+          f'failed members per tick {[int(t.prediction.failed.sum()) for t in ticks]}')
     if pred.calibrator is not None:
         print(f'calibration           soil x {course.fmt_factors(pred.calibrator.factors())} '
               f'(log sd {np.round(pred.calibrator.sd, 3).tolist()}); true/operator: '

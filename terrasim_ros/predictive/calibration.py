@@ -45,7 +45,12 @@ step per window):
 * ``cov_new = (cov^-1 + J^T J)^-1``, ``mean_new = mean - cov_new J^T r(mean)``,
   the step limited to ``max_step_sd`` prior standard deviations per
   component (trust region: the response of slip to the soil is nonlinear)
-  and ``mean`` to ``bound_sd`` prior standard deviations.
+  and ``mean`` to ``bound_sd`` prior standard deviations; the step is taken
+  only if it reduces the window's misfit (the full step, else half of it:
+  1 or 2 more replays), else ``mean`` stays;
+* ``cov_new`` is floored at ``min_sd`` prior standard deviations: the
+  residuals along one replay are correlated (a pose error carries on) and
+  the response is nonlinear, so the linearised posterior is optimistic.
 
 A replay that raises ``SimulationError`` skips the window.
 
