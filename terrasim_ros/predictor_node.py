@@ -11,7 +11,12 @@ keeps the newest telemetry (``odom``, ``joint_states``, per-wheel
   takes effect (stamp = that time);
 - ``predicted/envelope`` (visualization_msgs/MarkerArray);
 - ``diagnostics`` (diagnostic_msgs/DiagnosticArray): the risk, staleness,
-  timing (``<node>: prediction``) and the input counters (``<node>: input``).
+  timing, the calibrated soil factors (``<node>: prediction``) and the input
+  counters (``<node>: input``).
+
+With ``calibrate`` (default true) it keeps a telemetry sample every
+``calibration_every`` s between ticks, and each tick first updates the online
+soil calibration (:mod:`terrasim_ros.predictive.calibration`) from them.
 
 What-if for planners: a trajectory_msgs/MultiDOFJointTrajectory on
 ``predicted/what_if/request`` (see :func:`~terrasim_ros.predictive_messages.plan_from_trajectory`)
