@@ -12,6 +12,12 @@ pose and the risk quantities on a time grid.  A SimulationError ends the
 member's rollout: it is marked failed (immobilised from that time on), and
 its last good pose is held.
 
+With an online calibration (:mod:`.calibration`),
+:meth:`Members.set_calibration` re-centres the soils: member 0 on the
+estimate, the others drawn from its covariance.  When members 1.. step at
+``ensemble_dt`` != ``dt``, :meth:`Members.engine` (:data:`REFERENCE`) is
+member 0's soil and map at ``ensemble_dt``, the reference of the spread.
+
 :class:`SerialBackend` runs the members one after the other in this process.
 A batched backend (issue 10) implements the same ``run(requests)`` and slots
 in through ``Predictor(backend=...)``.
@@ -28,6 +34,9 @@ import numpy as np
 from terrasim_ros.core.engine import SimulationError, Simulator
 from terrasim_ros.core.terrain import DEM
 from terrasim_ros.predictive.commands import Schedule, ScheduleCursor
+
+#: member id of the spread reference (:meth:`Members.engine`)
+REFERENCE = -1
 
 #: relative spread keys -> Soil fields they scale (K_s scales k_c and k_phi together)
 SOIL_KEYS = {'K_s': ('k_c', 'k_phi'), 'n0': ('n0',), 'n1': ('n1',), 'c': ('cohesion',),
@@ -70,16 +79,23 @@ def noisy_dem(dem: DEM, sigma: float, correlation: float, rng: np.random.Generat
     return DEM(np.asarray(dem.heights) + h, dem.origin, dem.resolution, source=f'{dem.source}~noise')
 
 
+class RolloutAborted(RuntimeError):
+    """A rollout stopped because its ``abort`` callable said so (e.g. the node shuts down)."""
+
+
 @dataclass(frozen=True)
 class RolloutRequest:
     """One member's task: start at ``state``/``extras`` at rover time ``t0`` (s),
-    follow ``schedule`` and sample at ``times`` (k,) s (>= t0, ascending)."""
+    follow ``schedule`` and sample at ``times`` (k,) s (>= t0, ascending);
+    ``abort``: optional callable polled at every sample, True raises
+    :class:`RolloutAborted`."""
     member: int
     state: object
     extras: dict
     t0: float
     schedule: Schedule
     times: np.ndarray
+    abort: Optional[object] = None
 
 
 @dataclass
@@ -136,6 +152,8 @@ def rollout(sim: Simulator, req: RolloutRequest) -> RolloutResult:
         out.commanded_speed[i] = float(np.mean(np.abs(snap.commanded_wheel_speeds) * r))
 
     for i, t in enumerate(out.times):
+        if req.abort is not None and req.abort():
+            raise RolloutAborted(f'member {req.member}: rollout aborted at {req.t0 + n_done * dt:.2f} s')
         target = int(round((t - req.t0) / dt))
         if math.isfinite(out.failed_at):
             out.pose[i], out.twist[i] = out.pose[i - 1] if i else 0.0, 0.0
@@ -165,6 +183,13 @@ class Members:
     ``ensemble`` (>= 1) members; ``soil_spread`` {key: relative sd} (keys of
     :data:`SOIL_KEYS`); ``dem_noise`` (m), ``dem_correlation`` (m); ``dt``
     (s) of the nominal member, ``ensemble_dt`` (s) of the others; ``seed``.
+
+    Each member keeps its standard-normal draws ``u`` (one per spread key,
+    clipped to [-2, 2]) and its map for the whole run, so that
+    :meth:`set_calibration` can re-centre the soils without reshuffling the
+    ensemble.  The engines are built once (and again only when a
+    calibration changes their soil), without settling: every rollout
+    installs its state with ``set_state``.
     """
 
     def __init__(self, rover, soil, terrain, *, ensemble: int = 1, soil_spread=None,
@@ -172,14 +197,89 @@ class Members:
                  ensemble_dt: Optional[float] = None, seed: int = 0):
         if int(ensemble) < 1:
             raise ValueError(f'ensemble must be >= 1 member, got {ensemble!r}')
-        nominal = Simulator(rover, soil, terrain, dt=dt)
+        nominal = Simulator(rover, soil, terrain, dt=dt, settle_time=0.0)
+        self.model, self.soil, self.terrain = nominal.model, nominal.soil, nominal.terrain
+        self.dt, self.ensemble_dt = float(dt), float(ensemble_dt or dt)
         self.sims = [nominal]
         rng = np.random.default_rng(seed)
-        spread = dict(soil_spread or {})
+        self.spread = dict(soil_spread or {})
+        for key in self.spread:
+            if key not in SOIL_KEYS:
+                raise ValueError(f'soil spread: unknown key {key!r} (known: {sorted(SOIL_KEYS)})')
+        self.draws = [{}]                 # member 0: nominal
+        self.dems = [nominal.terrain]
         for _ in range(1, int(ensemble)):
-            s = perturbed_soil(nominal.soil, spread, rng)
+            u = {k: float(np.clip(rng.standard_normal(), -2.0, 2.0)) for k in self.spread}
             d = noisy_dem(nominal.terrain, float(dem_noise), float(dem_correlation), rng)
-            self.sims.append(Simulator(nominal.model, s, d, dt=ensemble_dt or dt))
+            self.draws.append(u)
+            self.dems.append(d)
+            self.sims.append(Simulator(nominal.model, self._soil(u, {}), d, dt=self.ensemble_dt,
+                                       settle_time=0.0))
+        # draws for calibrated keys outside the spread (a separate stream: the spread's are unchanged)
+        self._extra = np.random.default_rng([int(seed), 1])
+        self.calibration = None
+        self.reference = self._reference()
+
+    def _reference(self) -> Optional[Simulator]:
+        """Member 0's soil and map at ``ensemble_dt``: the spread reference (see
+        :meth:`engine`), when members 1.. step at another dt than member 0."""
+        if len(self.sims) < 2 or abs(self.ensemble_dt - self.dt) < 1e-12:
+            return None
+        return Simulator(self.model, self.sims[0].soil, self.dems[0], dt=self.ensemble_dt,
+                         settle_time=0.0)
+
+    def engine(self, member: int) -> Simulator:
+        """The Simulator of ``member``; :data:`REFERENCE` = the spread reference: member 0's
+        soil and map stepped at ``ensemble_dt``, so that the envelope measures the members'
+        spread against a run at their own step and the step's own bias (member 0 steps
+        at ``dt``) does not enter it."""
+        if member == REFERENCE:
+            if self.reference is None:
+                raise ValueError('no spread reference: members 1.. step at the nominal dt')
+            return self.reference
+        return self.sims[member]
+
+    def _soil(self, u: dict, theta: dict):
+        """The soil of a member with draws ``u``: calibrated groups at ``exp(theta[key])``
+        x the operator's value, the others at ``1 + spread * u`` (>= 0.05) x it."""
+        changes = {}
+        for key, rel in self.spread.items():
+            if key in theta or key not in u:      # member 0 has no draws
+                continue
+            f = max(1.0 + float(rel) * u[key], 0.05)
+            for name in SOIL_KEYS[key]:
+                changes[name] = getattr(self.soil, name) * f
+        for key, th in theta.items():
+            for name in SOIL_KEYS[key]:
+                changes[name] = getattr(self.soil, name) * math.exp(float(th))
+        if not changes:
+            return self.soil
+        if 'friction_angle' in changes:
+            changes['friction_angle'] = min(changes['friction_angle'], math.radians(60.0))
+        return dataclasses.replace(self.soil, name=f'{self.soil.name}~', **changes)
+
+    def set_calibration(self, keys: Sequence[str], mean, cov) -> None:
+        """Re-centre the soils on a calibration (:mod:`.calibration`): ``keys`` soil groups,
+        ``mean`` (p,) and ``cov`` (p, p) of their log corrections.  Member 0 gets
+        ``exp(mean)``; member i ``exp(mean + L z_i)`` (``L L^T = cov``, ``z_i`` the member's
+        draws of those keys), the other groups as before.  Rebuilds the engines."""
+        keys = tuple(keys)
+        mean = np.asarray(mean, dtype=float).reshape(len(keys))
+        cov = np.asarray(cov, dtype=float).reshape(len(keys), len(keys))
+        L = np.linalg.cholesky(cov + 1e-15 * np.eye(len(keys)))
+        for i, u in enumerate(self.draws):
+            if i == 0:
+                theta = mean
+            else:
+                for k in keys:
+                    if k not in u:
+                        u[k] = float(np.clip(self._extra.standard_normal(), -2.0, 2.0))
+                theta = mean + L @ np.array([u[k] for k in keys])
+            soil = self._soil(u, dict(zip(keys, theta)))
+            self.sims[i] = Simulator(self.model, soil, self.dems[i],
+                                     dt=self.dt if i == 0 else self.ensemble_dt, settle_time=0.0)
+        self.calibration = (keys, mean.copy(), cov.copy())
+        self.reference = self._reference()
 
     def __len__(self) -> int:
         return len(self.sims)
@@ -195,4 +295,4 @@ class SerialBackend:
     name = 'serial'
 
     def run(self, members: Members, requests: Sequence[RolloutRequest]) -> list:
-        return [rollout(members.sims[r.member], r) for r in requests]
+        return [rollout(members.engine(r.member), r) for r in requests]

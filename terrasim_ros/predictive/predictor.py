@@ -18,10 +18,20 @@ over both.  The nominal member gives the committed path, the predicted path
 and the pose at ``t_eff``.  The envelope at each sample time is a disc around
 the nominal position of radius ``max_i |p_i - p_0| + envelope_margin``
 (members that failed are excluded from the spread and counted in the risk).
+When members 1.. step at ``ensemble_dt`` != ``dt``, ``p_0`` in that spread
+is the *spread reference*, member 0's soil and map stepped at
+``ensemble_dt`` (one more rollout), so that the envelope measures the
+soil and map uncertainty and not the step's own bias.
+
+With ``calibrate`` the tick first updates the online soil calibration
+(:mod:`.calibration`) from the telemetry that arrived since the last one
+(:meth:`Predictor.observe` and the tick's own sample) and re-centres the
+ensemble on it.
 """
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
@@ -29,8 +39,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from terrasim_ros.core.dynamics import forward_kinematics, state_at_rest
+from terrasim_ros.predictive.calibration import CalibrationConfig, Calibrator
 from terrasim_ros.predictive.commands import CommandHistory, Schedule, make_event
-from terrasim_ros.predictive.ensemble import Members, RolloutRequest, SerialBackend
+from terrasim_ros.predictive.ensemble import REFERENCE, Members, RolloutRequest, SerialBackend
 from terrasim_ros.predictive.telemetry import Telemetry, state_from_telemetry
 
 
@@ -52,7 +63,9 @@ class PredictorConfig:
     member's horizontal speed stays below ``stall_fraction`` of its
     commanded rim speed (> ``stall_min_speed`` m/s) for ``stall_time`` s, or
     it fails; ``stale_after`` (s) telemetry age beyond the downlink delay that
-    marks a prediction stale.
+    marks a prediction stale.  ``calibrate``: estimate soil corrections online
+    from the telemetry (:mod:`.calibration`, settings ``calibration``) and
+    centre the ensemble on them.
     """
     horizon: float = 10.0
     sample_dt: float = 0.1
@@ -73,6 +86,8 @@ class PredictorConfig:
     slip_time: float = 0.5
     stale_after: float = 1.0
     seed: int = 0
+    calibrate: bool = False
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
 
 
 @dataclass
@@ -117,7 +132,14 @@ class Prediction:
     ``effect_pose`` (7,) and ``effect_twist`` (6,) (base frame) at ``t_eff``;
     ``envelope_radius`` (k,) m about the nominal xy; ``failed`` (N,) bool;
     ``risk``; ``stale`` (telemetry older than the downlink delay + ``stale_after``);
-    ``wall_s`` (s) the tick's wall time; ``member_steps`` engine steps run.
+    ``wall_s`` (s) the tick's wall time; ``member_steps`` engine steps run;
+    ``calibration`` the tick's :class:`~.calibration.CalibrationUpdate` (None
+    when not calibrating) and ``soil_factors`` {key: factor} the calibrated
+    corrections of the operator's soil in force for this tick; ``reference``
+    (k, 7) the spread reference (member 0's soil and map at ``ensemble_dt``)
+    when members 1.. step at another dt than member 0, else None;
+    ``calibration_s`` (s) of ``wall_s`` spent on the calibration update and
+    on rebuilding the members on it.
     """
     now: float
     t_tel: float
@@ -134,6 +156,10 @@ class Prediction:
     wall_s: float
     member_steps: int
     errors: tuple = ()
+    calibration: object = None
+    soil_factors: dict = field(default_factory=dict)
+    reference: Optional[np.ndarray] = None
+    calibration_s: float = 0.0
 
     @property
     def nominal(self) -> np.ndarray:
@@ -222,6 +248,25 @@ class Predictor:
         self.model = self.members.nominal.model
         self.backend = backend or SerialBackend()
         self.stability_limit = static_stability_limit(self.model)
+        self._abort = threading.Event()
+        self.calibrator = None
+        if config.calibrate:
+            self.calibrator = Calibrator(self.model, self.members.soil, self.members.terrain,
+                                         config.calibration, spread=config.soil_spread,
+                                         dt=config.dt, abort=self._abort.is_set)
+
+    def abort(self) -> None:
+        """Stop a tick in progress (from another thread, e.g. at shutdown): its rollouts
+        raise :class:`~.ensemble.RolloutAborted`, and so does every later tick."""
+        self._abort.set()
+
+    def observe(self, telemetry: Telemetry) -> bool:
+        """Offer a telemetry sample to the calibration between ticks (every tick offers
+        its own); False when not calibrating or not newer than the newest sample.
+        Raises :class:`TelemetryError` for an unusable sample."""
+        tel = telemetry.validated()
+        state_from_telemetry(self.model, tel)          # unknown joints etc. raise here
+        return self.calibrator.observe(tel) if self.calibrator is not None else False
 
     def new_history(self, keep: float = 60.0) -> CommandHistory:
         return CommandHistory(nw=len(self.model.wheels), ns=len(self.model.steering), keep=keep)
@@ -254,6 +299,15 @@ class Predictor:
         t_tel = tel.stamp
         t_eff = max(float(now) + float(uplink), t_tel)
         events = history.events if isinstance(history, CommandHistory) else tuple(history)
+        cal, cal_s = None, 0.0
+        if self.calibrator is not None and not plan:
+            cal0 = time.perf_counter()
+            self.calibrator.observe(tel)
+            cal = self.calibrator.update(events, float(uplink), timeout=cfg.cmd_timeout)
+            if cal.n > 0:                            # the estimate changed
+                self.members.set_calibration(self.calibrator.keys, self.calibrator.mean,
+                                             self.calibrator.cov)
+            cal_s = time.perf_counter() - cal0
         schedule = Schedule.from_events(events, uplink, timeout=cfg.cmd_timeout, timeout_until=t_eff)
         if plan:
             nw, ns = len(self.model.wheels), len(self.model.steering)
@@ -269,22 +323,34 @@ class Predictor:
                                 schedule.timeout_until).extended(extra)
         times = self._grid(t_tel, t_eff, t_eff + horizon)
         i_eff = int(np.flatnonzero(np.isclose(times, t_eff, atol=1e-9))[0])
-        reqs = [RolloutRequest(m, state, extras, t_tel, schedule, times)
-                for m in range(len(self.members))]
-        results = self.backend.run(self.members, reqs)
+        ids = list(range(len(self.members)))
+        if self.members.reference is not None:
+            ids.append(REFERENCE)
+        results = self.backend.run(self.members, [RolloutRequest(m, state, extras, t_tel, schedule, times,
+                                                                 self._abort.is_set) for m in ids])
+        ref = results.pop() if ids[-1] == REFERENCE else None
         poses = np.stack([r.pose for r in results])
         failed = np.array([math.isfinite(r.failed_at) for r in results])
         ok = ~failed
         ok[0] = True
+        # spread about the nominal; members 1.. against the reference at their own dt
         dev = np.hypot(poses[ok, :, 0] - poses[0, None, :, 0], poses[ok, :, 1] - poses[0, None, :, 1])
+        if ref is not None and not math.isfinite(ref.failed_at):
+            ok[0] = False
+            dev = np.vstack([np.zeros((1, len(times))),
+                             np.hypot(poses[ok, :, 0] - ref.pose[None, :, 0],
+                                      poses[ok, :, 1] - ref.pose[None, :, 1])])
         radius = dev.max(axis=0) + cfg.envelope_margin
         risk = self._risk(results, times, float(now))
         age = float(now) - t_tel
         expected = float(uplink if downlink is None else downlink)
         return Prediction(float(now), t_tel, t_eff, times, i_eff, poses, results[0].twist[i_eff].copy(),
                           radius, failed, risk, age > expected + cfg.stale_after, age,
-                          time.perf_counter() - wall0, int(sum(r.steps for r in results)),
-                          tuple(r.error for r in results if r.error))
+                          time.perf_counter() - wall0,
+                          int(sum(r.steps for r in results)) + (ref.steps if ref is not None else 0),
+                          tuple(r.error for r in results if r.error), cal,
+                          self.calibrator.factors() if self.calibrator is not None else {},
+                          None if ref is None else ref.pose, cal_s)
 
     def what_if(self, telemetry: Telemetry, history, now: float, uplink: float, plan: Sequence, *,
                 horizon: float = 0.0, downlink: Optional[float] = None) -> Prediction:
