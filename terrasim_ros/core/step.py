@@ -210,7 +210,7 @@ def joint_stops(sim, st, tau, D, K) -> None:
     if not idx.shape[0]:
         return
     q = st.q[idx]
-    pen = np.where(q > hi, q - hi, np.where(q < lo, q - lo, 0.0))
+    pen = np.maximum(q - hi, 0.0) + np.minimum(q - lo, 0.0)
     on = pen != 0.0
     if not on.any():
         return
