@@ -144,11 +144,7 @@ class ServicesMixin:
                 response.result = LoadMap.Response.RESULT_INVALID_MAP_METADATA
                 log.error(f'load_dem {url!r}: {exc}')
                 return response
-            except DEMDataError as exc:
-                response.result = LoadMap.Response.RESULT_INVALID_MAP_DATA
-                log.error(f'load_dem {url!r}: {exc}')
-                return response
-            except (ValueError, OSError) as exc:
+            except (DEMDataError, ValueError, OSError) as exc:
                 response.result = LoadMap.Response.RESULT_INVALID_MAP_DATA
                 log.error(f'load_dem {url!r}: {exc}')
                 return response
