@@ -76,21 +76,27 @@ def test_forward_then_turn_then_stop_after_timeout(sim):
     v = {n: last_js.velocity[last_js.name.index(n)] for n in WHEELS}
     assert v['wheel_2_joint'] > v['wheel_1_joint'] and v['wheel_4_joint'] > v['wheel_3_joint']
 
-    # --- stop: no command for cmd_timeout (0.5 s) -> wheels commanded to stop
-    # (the commanded speeds, per wheel in diagnostics), then the rover stops.
+    # --- stop: no command for cmd_timeout (0.5 s) -> the body twist is set to
+    # zero and the command limiter ramps the wheels down (angular deceleration
+    # 1.5 rad/s^2, jerk 15 rad/s^3: about 0.4 s from this turn), so the
+    # commanded speeds (per wheel in diagnostics) are 0 from 0.5 + 1 s on;
+    # then the rover stops.  Diagnostics come once per wall-clock second, so
+    # wait (in simulated time) until one is stamped in that window.
     t_last = sim_now(probe)
     tw = probe.last('/odom').twist.twist.linear
     v_driving = math.hypot(tw.x, tw.y)
     n_diag = len(probe.messages('/diagnostics'))
     wait_sim(probe, 2.5)
-    probe.wait_messages('/diagnostics', n_diag + 2, 60)
+    probe.wait_for(lambda: any(t_of(a.header.stamp) >= t_last + 1.5
+                               for a in probe.messages('/diagnostics')[n_diag:]),
+                   60, 'a diagnostics message 1.5 s after the last command')
     commanded = {}
     for arr in probe.messages('/diagnostics')[n_diag:]:
         t = t_of(arr.header.stamp)
         commanded[t] = [float({kv.key: kv.value for kv in st.values}['commanded_speed'])
                         for st in arr.status[1:]]
     early = [v for t, v in commanded.items() if t < t_last + 0.45]
-    late = [v for t, v in commanded.items() if t >= t_last + 0.6]
+    late = [v for t, v in commanded.items() if t >= t_last + 1.5]
     assert late and all(c == 0.0 for v in late for c in v), commanded
     assert all(max(abs(c) for c in v) > 0.5 for v in early), commanded
     # ... and the rover comes to rest: wheels and body (2.5 s after the last command)
