@@ -363,10 +363,6 @@ def commit_kernel(z, z_eff, fn_load, vc, U, v_new, released, speed, slip, skid, 
         ze = min(max(z_eff[i], 0.0), rr)
         length = max(math.sqrt(ze * (2.0 * rr - ze)), 0.05 * rr)
         k = math.exp(-(speed[i] / length + 1.0 / rest) * dt)
-        # the pre-slip state also unwinds with the soil's shear displacement
-        # (step.PRESLIP_UNWIND shear moduli of slip travel per e-fold)
-        shear = prm[13] * math.sqrt(((u0 - rr * u3) * ikx) ** 2 + (u1 * iky) ** 2)
-        k2 = math.exp(-(speed[i] / length + 1.0 / rest + shear) * dt)
         s = slip[i]
         d = direction[i]
         slip_eff[i] = s + (slip_eff[i] - s) * k
@@ -381,6 +377,10 @@ def commit_kernel(z, z_eff, fn_load, vc, U, v_new, released, speed, slip, skid, 
         skid_eff[i] = bi + (skid_eff[i] - bi) * k
         dir_eff[i] = d + (dir_eff[i] - d) * k
         if split:
+            # the pre-slip state also unwinds with the soil's shear displacement
+            # (step.PRESLIP_UNWIND shear moduli of slip travel per e-fold)
+            shear = prm[13] * math.sqrt(((u0 - rr * u3) * ikx) ** 2 + (u1 * iky) ** 2)
+            k2 = k * math.exp(-shear * dt)
             slip_t[i] = s + (slip_t[i] - s) * k2
             dir_t[i] = d + (dir_t[i] - d) * k2
     if split:

@@ -57,7 +57,7 @@ SINKAGE_SLIP_LENGTH = 4.0
 #: ``|v_x - r w|, |v_y|``: the held force is shear stored in the soil, and it
 #: unwinds as the soil shears, not as the wheel travels.  Without it a held
 #: force outlived a reversal of the wheel's travel and pushed the rover the
-#: way it was sliding (docs/engine.md, "Pre-slip unwinds with shear").
+#: way it was sliding (docs/engine.md, "No energy from the held force").
 PRESLIP_UNWIND = 1.0
 #: Substep retries of a step whose guard fired: dt/2, dt/4, ... down to dt / 2**this.
 MAX_SUBSTEP_LEVEL = 4
