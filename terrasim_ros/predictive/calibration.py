@@ -70,6 +70,7 @@ from typing import Optional
 import numpy as np
 
 from terrasim_ros.core.engine import SimulationError, Simulator
+from terrasim_ros.core.scenario import yaw_of_quaternion
 from terrasim_ros.predictive.commands import Schedule
 from terrasim_ros.predictive.ensemble import SOIL_KEYS, RolloutRequest, rollout
 from terrasim_ros.predictive.telemetry import Telemetry, state_from_telemetry
@@ -120,11 +121,6 @@ def scaled_soil(soil, keys, theta):
     if not changes:
         return soil
     return dataclasses.replace(soil, name=f'{soil.name}@cal', **changes)
-
-
-def _yaw(q) -> float:
-    x, y, z, w = (float(v) for v in q)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 @dataclass
@@ -233,7 +229,7 @@ class Calibrator:
         r = []
         for i, s in enumerate(obs):
             d = res.pose[i, :2] - s.position[:2]
-            dyaw = math.remainder(_yaw(res.pose[i, 3:]) - s.yaw, 2 * math.pi)
+            dyaw = math.remainder(yaw_of_quaternion(res.pose[i, 3:]) - s.yaw, 2 * math.pi)
             r.extend([d[0], d[1], cfg.yaw_length * dyaw])
         return np.asarray(r) / cfg.sigma_pos
 
