@@ -152,8 +152,10 @@ def test_deep_sinkage_support_keeps_rising_past_the_model_clamp():
 def test_substep_retry_recovers_a_step_whose_guard_fires_at_full_dt(monkeypatch):
     """A guard that fires at the full step only (injected into the real step) is
     recovered by substeps, counted, and the run goes on; one that fires at every
-    step size raises SimulationError with the state left as it was."""
-    sim = Simulator('el_dorado_ii', 'toyoura_flat', 'flat')
+    step size raises SimulationError with the state left as it was.  (The guard is
+    injected into the reference step, so the compiled path is switched off; the
+    compiled path hands every step it does not commit to this same retry logic.)"""
+    sim = Simulator('el_dorado_ii', 'toyoura_flat', 'flat', compiled=False)
     sim.set_body_twist(0.2, 0.0)
     sim.step(20)
     real = step_module.advance

@@ -40,6 +40,7 @@ import numpy as np
 from terrasim_ros.core import dynamics as _dyn
 from terrasim_ros.core import setdown as _setdown
 from terrasim_ros.core import step as _step
+from terrasim_ros.core import compiled as _compiled
 from terrasim_ros.core._engine_dynamics import _PublicDynamics, _TermsDynamics, _pick_dynamics  # noqa: F401
 from terrasim_ros.core.actuators import SteeringServos, WheelMotors
 from terrasim_ros.core.commands import AxisLimits, TwistLimiter, twist_to_wheels
@@ -213,7 +214,7 @@ class Simulator:
     """
 
     def __init__(self, rover, soil, terrain, *, dt: float = DEFAULT_DT,
-                 gravity=None, settle_time: float = 2.0):
+                 gravity=None, settle_time: float = 2.0, compiled: bool = True):
         self.model = _resolve_rover(rover)
         self.soil = _resolve_soil(soil)
         self.terrain = _resolve_terrain(terrain)
@@ -229,6 +230,9 @@ class Simulator:
         if self.gravity.shape != (3,) or not np.all(np.isfinite(self.gravity)):
             raise ValueError(f'Simulator: gravity must be 3 finite numbers (m/s^2), got {gravity!r}')
         self.settle_time = float(settle_time)
+        #: step through the compiled kernel (core.compiled) where available; False:
+        #: the Python stages of core.step only (the reference path)
+        self._compiled = bool(compiled)
         m = self.model
         self._dynamics = _pick_dynamics(m, self.gravity)
         self._fast_terms = isinstance(self._dynamics, _TermsDynamics)
@@ -521,6 +525,33 @@ class Simulator:
             self.__dict__.update(saved)
             raise
 
+    def set_soil(self, soil) -> None:
+        """Replace the soil (``Soil`` or a name/path for ``load_soil``) at a step boundary.
+
+        The rover, its state, time, commands and the soil memory under the
+        wheels (rut depth and load, static-friction anchors, slip states)
+        carry on; the soil-contact parameters that derive from the soil
+        (friction, cohesion, shear moduli) and the paper's forces from the next
+        step on are the new soil's.  Bad input raises and changes nothing.
+        """
+        new = _resolve_soil(soil)
+        old = self._soilc
+        sc = PlasticSoilContact(radius=old.radius, wheel_mass=old.wheel_mass,
+                                friction=math.tan(new.friction_angle), cohesion=float(new.cohesion),
+                                width=old.width, shear_modulus=(float(new.k), float(new.k_y)),
+                                kappa=old.kappa, zeta=old.zeta, v_eps=old.v_eps,
+                                zeta_stick=old.zeta_stick)
+        sc.z_max, sc.f_max, sc.anchor = old.z_max.copy(), old.f_max.copy(), old.anchor.copy()
+        prm = self._prm.copy()
+        prm[4:8] = (sc.cohesion, sc.friction, sc._inv_k[0], sc._inv_k[1])
+        saved = (self.soil, self._soilc, self._prm, self._last)
+        self.soil, self._soilc, self._prm = new, sc, prm
+        try:
+            self._last = self._evaluate(self._state, update=False)[0]
+        except BaseException:
+            self.soil, self._soilc, self._prm, self._last = saved
+            raise
+
     # ------------------------------------------------------------ stages
     def _set_down(self, x: float, y: float, yaw: float) -> None:
         _setdown.set_down(self, x, y, yaw)
@@ -542,8 +573,17 @@ class Simulator:
         state stays at the last good step)."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise CommandError(f'step: n must be a non-negative integer, got {n!r}')
-        for _ in range(int(n)):
+        n = int(n)
+        while n > 0:
+            if _compiled.available(self):
+                # one compiled call for the run; a step it does not commit (guard,
+                # overshoot) is taken below by the reference path (retries, errors)
+                done, code = _compiled.run(self, n)
+                n -= done
+                if not code:
+                    continue
             self._step_once()
+            n -= 1
 
     @property
     def substep_retries(self) -> int:

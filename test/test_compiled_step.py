@@ -1,0 +1,156 @@
+"""The compiled step (core._step_kernel via core.compiled) against the reference step.
+
+The reference is the Python stages of core.step (``Simulator(compiled=False)``),
+the engine as it was before the compiled call existed: the same scenario run
+both ways must agree to 1e-12 (relative; absolute near zero) in the state (positions, orientation, joint
+coordinates and all velocities) and to rounding in the reported forces, over
+the things users do: drive, stop, reverse, turn in place, slopes, raw wheel
+commands, explicit steering, an external force; both rovers.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from terrasim_ros.core import compiled as compiled_mod
+from terrasim_ros.core.engine import Simulator
+
+pytestmark = pytest.mark.skipif(not compiled_mod.HAVE_NUMBA, reason='needs numba')
+
+
+def _state(sim):
+    s = sim.state
+    return np.concatenate([s.base_position, s.base_quaternion, s.q, s.base_linear_velocity,
+                           s.base_angular_velocity, s.qdot])
+
+
+def _drive(compiled, rover, soil, terrain, yaw, script, chunk):
+    sim = Simulator(rover, soil, terrain, compiled=compiled)
+    sim.reset(0.5, 0.5, yaw)
+    out = []
+    for kind, a, b, steps in script:
+        if kind == 'twist':
+            sim.set_body_twist(a, b)
+        elif kind == 'raw':
+            w, ang = sim.wheel_commands_for_twist(a, b)
+            sim.set_wheel_speeds(w)
+            if sim.ns:
+                sim.set_steering(ang)
+        elif kind == 'force':
+            sim.set_external_force([a, b, 0.0])
+        done = 0
+        while done < steps:
+            k = min(chunk, steps - done)
+            sim.step(k)
+            done += k
+            out.append(_state(sim))
+    return sim, np.array(out)
+
+
+SCENARIOS = {
+    'el_dorado_rough_drive_stop_reverse_turn': (
+        'el_dorado_ii', 'toyoura_flat', 'random:7', 0.3,
+        [('twist', 0.2, 0.0, 200), ('twist', 0.0, 0.0, 100), ('twist', -0.15, 0.3, 150),
+         ('twist', 0.0, 0.6, 100)]),
+    'el_dorado_downhill_stop_raw': (
+        'el_dorado_ii', 'toyoura_slope', 'slope:12', math.pi,
+        [('twist', 0.1, 0.0, 150), ('raw', 0.0, 0.0, 150), ('raw', 0.2, -0.3, 100)]),
+    'rocker_steering_across_slope': (
+        'rocker_bogie_6w', 'dry_sand_lll', 'slope:10', 0.5 * math.pi,
+        [('twist', 0.1, 0.2, 150), ('twist', -0.1, 0.0, 100), ('twist', 0.0, 0.4, 100),
+         ('raw', 0.08, -0.2, 100)]),
+    'rocker_lunar_pushed': (
+        'rocker_bogie_6w', 'lunar_regolith', 'random:3', 0.0,
+        [('twist', 0.1, 0.0, 100), ('force', 20.0, -10.0, 150), ('twist', 0.0, 0.0, 100)]),
+}
+
+
+@pytest.mark.parametrize('name', sorted(SCENARIOS))
+def test_compiled_step_reproduces_the_reference_step(name):
+    rover, soil, terrain, yaw, script = SCENARIOS[name]
+    ref, a = _drive(False, rover, soil, terrain, yaw, script, 25)
+    fast, b = _drive(True, rover, soil, terrain, yaw, script, 25)
+    assert a.shape == b.shape
+    np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+    sa, sb = ref.snapshot(), fast.snapshot()
+    assert sa.time == sb.time and sa.step == sb.step and sa.mobility == sb.mobility
+    weight = ref._weight
+    for field in ('normal_forces', 'drawbar_pull', 'side_force', 'wheel_wrenches'):
+        np.testing.assert_allclose(getattr(sb, field), getattr(sa, field), rtol=0,
+                                   atol=1e-11 * weight, err_msg=field)
+    for field in ('sinkage', 'slip', 'skid', 'contact_points', 'contact_frames', 'theta_cl',
+                  'plastic_sinkage', 'friction_anchor', 'commanded_wheel_speeds',
+                  'commanded_steering'):
+        np.testing.assert_allclose(getattr(sb, field), getattr(sa, field), rtol=0, atol=1e-11,
+                                   err_msg=field)
+    np.testing.assert_allclose(sb.motor_torques, sa.motor_torques, rtol=0, atol=1e-9)
+    assert sb.energy_used == pytest.approx(sa.energy_used, rel=1e-12, abs=1e-12)
+    assert fast.substep_retries == ref.substep_retries
+
+
+def test_step_n_in_one_call_equals_n_single_steps():
+    """The run length of a compiled call does not change the trajectory (bit for bit)."""
+    script = SCENARIOS['rocker_steering_across_slope'][4]
+    _, a = _drive(True, 'rocker_bogie_6w', 'dry_sand_lll', 'slope:10', 0.5 * math.pi, script, 1)
+    _, b = _drive(True, 'rocker_bogie_6w', 'dry_sand_lll', 'slope:10', 0.5 * math.pi, script, 50)
+    # a (chunk 1) has one row per step; keep the rows at b's chunk ends
+    ends = []
+    n = 0
+    for *_, steps in script:
+        for k in range(0, steps, 50):
+            n += min(50, steps - k)
+            ends.append(n - 1)
+    np.testing.assert_array_equal(a[ends], b)
+
+
+def test_set_soil_switches_the_forces_and_keeps_the_state():
+    """set_soil: the state carries on; with the soil it already has nothing changes
+    (bit for bit); another soil changes the forces; a bad soil changes nothing."""
+    a = Simulator('el_dorado_ii', 'toyoura_flat', 'flat')
+    b = Simulator('el_dorado_ii', 'toyoura_flat', 'flat')
+    for s in (a, b):
+        s.set_body_twist(0.15, 0.0)
+        s.step(100)
+    b.set_soil('toyoura_flat')
+    a.step(100)
+    b.step(100)
+    np.testing.assert_array_equal(_state(a), _state(b))
+    before = _state(b)
+    b.set_soil('lunar_regolith')
+    np.testing.assert_array_equal(_state(b), before)
+    assert b.soil.name == 'lunar_regolith'
+    with pytest.raises(Exception):
+        b.set_soil('no_such_soil_name')
+    assert b.soil.name == 'lunar_regolith'
+    a.step(100)
+    b.step(100)
+    assert not np.allclose(a.snapshot().slip, b.snapshot().slip, atol=1e-4)
+
+
+def test_steps_the_kernel_hands_back_are_retried_by_the_reference_path():
+    """A random teleop drive (stress seed 25: rocker, flat Toyoura, raw steps) whose
+    wheels overshoot twice at the full step: the compiled path leaves those steps to
+    the reference path's substep retries and the drive matches the reference."""
+    from terrasim_ros.stress import random_drive
+    drive = random_drive(25, duration=10.0)
+    out = {}
+    for compiled in (True, False):
+        sim = Simulator(drive.rover, drive.soil, drive.terrain, compiled=compiled)
+        sim.reset(0.5, 0.5, drive.yaw)
+        rows = []
+        for (t_end, vx, wz, raw) in drive.segments:
+            if raw:
+                w, a = sim.wheel_commands_for_twist(vx, wz)
+                sim.set_wheel_speeds(w)
+                if sim.ns:
+                    sim.set_steering(a)
+            else:
+                sim.set_body_twist(vx, wz)
+            n = int(round((t_end - sim.time) / sim.dt))
+            sim.step(max(n, 0))
+            rows.append(_state(sim))
+        out[compiled] = (sim.substep_retries, np.array(rows))
+    assert out[True][0] == out[False][0] >= 1
+    np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-10, atol=1e-10)
