@@ -36,6 +36,8 @@ $(STAMP): setup.py requirements.txt requirements-ros.txt requirements-test.txt \
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	# tf2_msgs and simulation_interfaces are not on PyPI: build them into the venv.
 	tools/build_interfaces.sh $(VENV)
+	# compile and cache the engine's numba kernels now, not in the first test or node start
+	$(PY) -m terrasim_ros.core.warmup
 	@touch $(STAMP)
 
 install: $(STAMP)
@@ -67,6 +69,7 @@ bench: $(STAMP)
 	$(PY) bench/dynamics.py
 	$(PY) bench/terramechanics.py
 	$(PY) bench/step.py
+	$(PY) bench/step.py --batch 64
 	$(PY) bench/node.py
 
 # Build and test with colcon, as a ROS 2 workspace would (uses the venv's colcon).

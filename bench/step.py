@@ -8,10 +8,27 @@ rover's URDF with a free-flyer root) at the rover's states.  Prints the
 breakdown and, as its last line,
 
     el_dorado_ii rough_terrain rtf=<simulated s per wall s> step_us=<x> ratio_to_aba=<x/aba>
+
+preceded by the same line for rocker_bogie_6w.
+
+With ``--batch K`` it instead measures batched rollouts
+(``core.batch.BatchSimulator``): K El-Dorado II rollouts on the same terrain
+and soils, each with its own command schedule, for SIM_TIME s, against one
+``Simulator.step(n)`` run of the same scenario measured in the same process;
+and the predictive display's ensemble (16 rollouts of 13 s at its
+``ensemble_dt`` = 0.01 s, states installed from one telemetry state).  Last
+line exactly
+
+    batch K=<K> rollout_steps_per_s=<x> speedup_vs_single=<y> ensemble16_13s_ms=<z>
+
+It exits 1 (no figure) if the compiled path did not run (no numba, or
+rollouts that fell back to the reference step for more than 1 % of their steps).
 """
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 import time
 
 import numpy as np
@@ -23,10 +40,11 @@ SIM_TIME = 20.0
 GOAL = np.array([5.0, 5.0])
 
 
-def main():
+def single(rover: str):
+    """(step_us, rtf, aba_us, dt) of ``rover`` on the scenario."""
     import pinocchio
 
-    sim = Simulator('el_dorado_ii', 'toyoura_flat', 'random:7')
+    sim = Simulator(rover, 'toyoura_flat', 'random:7')
     sim.reset(0.5, 0.5, math.radians(45.0))
     per = int(round(0.05 / sim.dt))
     n_ctrl = int(round(SIM_TIME / 0.05))
@@ -74,12 +92,101 @@ def main():
         for q, v, tau in zip(qs, vs, taus):
             pinocchio.aba(model, data, q, v, tau)
     aba_us = (time.perf_counter() - t0) / (reps * len(qs)) * 1e6
-    print(f'default dt            {sim.dt * 1000:.3g} ms (DEFAULT_DT = {DEFAULT_DT})')
-    print(f'simulated             {steps * sim.dt:.2f} s in {wall:.2f} s wall ({steps} steps)')
-    print(f'engine step           {step_us:.1f} us')
-    print(f'pinocchio aba         {aba_us:.2f} us')
-    print(f'el_dorado_ii rough_terrain rtf={rtf:.2f} step_us={step_us:.1f} ratio_to_aba={step_us / aba_us:.1f}')
+    print(f'{rover}: default dt {sim.dt * 1000:.3g} ms (DEFAULT_DT = {DEFAULT_DT}); '
+          f'simulated {steps * sim.dt:.2f} s in {wall:.2f} s wall ({steps} steps); '
+          f'engine step {step_us:.1f} us; pinocchio aba {aba_us:.2f} us', flush=True)
+    return step_us, rtf, aba_us
+
+
+SOILS = ('toyoura_flat', 'dry_sand_lll', 'lunar_regolith', 'toyoura_slope')
+
+
+def _schedules(K, T, seed=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(K):
+        t, sch = 0.0, []
+        while t < T:
+            sch.append((t, float(rng.uniform(-0.2, 0.25)), float(rng.uniform(-0.4, 0.4))))
+            t += float(rng.uniform(1.0, 4.0))
+        out.append(sch)
+    return out
+
+
+def batch(K: int) -> int:
+    from terrasim_ros.core._numba import HAVE_NUMBA
+    from terrasim_ros.core.batch import BatchSimulator
+    if not HAVE_NUMBA:
+        print('batch: numba is not installed: the compiled path cannot run', file=sys.stderr)
+        return 1
+    soils = [SOILS[k % len(SOILS)] for k in range(K)]
+    sched = _schedules(K, SIM_TIME)
+    b = BatchSimulator('el_dorado_ii', soils, 'random:7', K)
+    b.set_command_schedules(sched)
+    b.run(0.05)                                  # compile / warm up
+    b.set_command_schedules(sched)
+    t0 = time.perf_counter()
+    res = b.run(SIM_TIME, sample_dt=0.1)
+    wall = time.perf_counter() - t0
+    n = int(round(SIM_TIME / b.dt))
+    fb = int(res.fallback_steps.sum())
+    bad = [e for e in res.error if e]
+    if fb > 0.01 * K * n or bad:
+        print(f'batch: the compiled path did not run: {fb} of {K * n} steps fell back, '
+              f'{len(bad)} rollouts failed ({bad[:1]})', file=sys.stderr)
+        return 1
+    rate = K * n / wall
+    # the single-rover reference: the same scenario through one Simulator, one call per
+    # command change (as a planner or the predictor would drive it)
+    sim = Simulator('el_dorado_ii', soils[0], 'random:7')
+    sim.step(1)
+    t0 = time.perf_counter()
+    m, steps = 0, 0
+    s0 = sched[0]
+    while steps < n:
+        while m < len(s0) and s0[m][0] <= steps * sim.dt + 1e-9:
+            sim.set_body_twist(s0[m][1], s0[m][2])
+            m += 1
+        nxt = s0[m][0] if m < len(s0) else SIM_TIME
+        k = max(1, min(n - steps, int(round(nxt / sim.dt)) - steps))
+        sim.step(k)
+        steps += k
+    single_rate = n / (time.perf_counter() - t0)
+    # the predictive display's ensemble: 16 rollouts of 13 s at ensemble_dt 0.01 s
+    e = BatchSimulator('el_dorado_ii', [SOILS[k % 3] for k in range(16)], 'random:7', 16, dt=0.01)
+    state = e.sims[0].state
+    es = _schedules(16, 13.0, seed=1)
+    e.set_states(state)
+    e.set_command_schedules(es)
+    e.run(0.05)
+    walls = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        e.set_states(state)
+        e.set_command_schedules(es)
+        e.run(13.0, sample_dt=0.1)
+        walls.append(time.perf_counter() - t0)
+    ens_ms = 1e3 * min(walls)
+    print(f'batch: {K} rollouts x {n} steps in {wall:.2f} s wall on {b.threads} threads; single '
+          f'{single_rate:.0f} steps/s; ensemble 16 x 13 s at 0.01 s: {[round(1e3 * w) for w in walls]} ms')
+    print(f'batch K={K} rollout_steps_per_s={rate:.0f} speedup_vs_single={rate / single_rate:.2f} '
+          f'ensemble16_13s_ms={ens_ms:.0f}')
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--batch', type=int, default=0, metavar='K',
+                        help='measure K batched rollouts instead (e.g. 64)')
+    args = parser.parse_args(argv)
+    if args.batch:
+        return batch(args.batch)
+    res = {rover: single(rover) for rover in ('rocker_bogie_6w', 'el_dorado_ii')}
+    for rover, (step_us, rtf, aba_us) in res.items():
+        print(f'{rover} rough_terrain rtf={rtf:.2f} step_us={step_us:.1f} '
+              f'ratio_to_aba={step_us / aba_us:.1f}')
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -167,6 +167,23 @@ class ScheduleCursor:
             self.i += 1
         self._check_timeout(t)
 
+    def due(self, t: float) -> bool:
+        """True if :meth:`advance` at boundary time ``t`` (s) would change a command."""
+        s = self.s
+        if self.i < len(s.events) and s.arrivals[self.i] <= t + self.eps:
+            return True
+        return (not self.timed_out and s.timeout > 0.0 and t < s.timeout_until - self.eps
+                and t - self.last_arrival >= s.timeout)
+
+    def next_time(self) -> float:
+        """Earliest time (s) at which :meth:`due` can become true (inf: never): the next
+        arrival or the command timeout, whichever comes first."""
+        s = self.s
+        t = float(s.arrivals[self.i]) - self.eps if self.i < len(s.events) else math.inf
+        if not self.timed_out and s.timeout > 0.0:
+            t = min(t, self.last_arrival + s.timeout)
+        return t
+
     def _check_timeout(self, t: float) -> None:
         s = self.s
         if (not self.timed_out and s.timeout > 0.0 and t < s.timeout_until - self.eps

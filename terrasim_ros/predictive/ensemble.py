@@ -123,6 +123,22 @@ class RolloutResult:
     steps: int = 0
 
 
+def _next_boundary(cursor, t0: float, dt: float, n: int, target: int) -> int:
+    """The first step boundary ``j`` in ``(n, target]`` (time ``t0 + j dt``) at which
+    ``cursor`` has a command to apply, else ``target``: the steps in between run in
+    one ``Simulator.step`` call with the commands unchanged (the same boundaries as
+    stepping one at a time and calling ``cursor.advance`` at each)."""
+    tn = cursor.next_time()
+    if not math.isfinite(tn):
+        return target
+    j = min(target, max(n + 1, int(math.floor((tn - t0) / dt))))
+    while j > n + 1 and cursor.due(t0 + (j - 1) * dt):
+        j -= 1
+    while j < target and not cursor.due(t0 + j * dt):
+        j += 1
+    return j
+
+
 def rollout(sim: Simulator, req: RolloutRequest) -> RolloutResult:
     """Run one member (see the module docstring)."""
     from terrasim_ros.core.spatial import quat_to_matrix
@@ -163,8 +179,10 @@ def rollout(sim: Simulator, req: RolloutRequest) -> RolloutResult:
         try:
             while n_done < target:
                 cursor.advance(req.t0 + n_done * dt)
-                sim.step(1)
-                n_done += 1
+                # one engine call up to the next boundary at which a command changes
+                j = _next_boundary(cursor, req.t0, dt, n_done, target)
+                sim.step(j - n_done)
+                n_done = j
             last = sim.snapshot()
         except SimulationError as exc:
             out.failed_at = req.t0 + n_done * dt
