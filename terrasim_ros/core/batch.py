@@ -214,6 +214,7 @@ class BatchSimulator:
         stacked = [np.ascontiguousarray(np.stack([p[i] for p in per])) for i in range(len(per[0]))]
         prm = np.stack([s._prm for s in sims])
         sp = np.stack([_tm._soil_params(s.soil) for s in sims])
+        sp.setflags(write=False)        # read-only, as the single path's: one compiled step
         t0 = np.zeros(len(sims))
         b0 = _compiled._buffers(sims[0])
         bufs = [np.zeros((len(sims),) + a.shape, dtype=a.dtype) for a in b0]
