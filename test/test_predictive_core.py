@@ -302,3 +302,20 @@ def test_demo_world_files_round_trip(tmp_path):
     # block averages: the coarse map's mean height equals the fine map's over the same cells
     assert float(np.mean(coarse.heights)) == pytest.approx(
         float(np.mean(np.asarray(fine.heights)[:coarse.heights.shape[0] * 5, :coarse.heights.shape[1] * 5])))
+
+
+def test_threaded_backend_equals_serial_backend(true_run):
+    """The default backend runs the members in parallel threads; its predictions
+    equal the serial backend's (each member is its own Simulator)."""
+    from terrasim_ros.predictive.ensemble import SerialBackend, ThreadedBackend
+    snaps, dt = true_run['snaps'], true_run['dt']
+    cfg = PredictorConfig(horizon=1.0, ensemble=3, ensemble_dt=0.01,
+                          soil_spread={'K_s': 0.3, 'phi': 0.15}, dem_noise=0.01)
+    hist = [e for e in true_run['events'] if e.stamp <= 3.0]
+    tel = Telemetry.from_snapshot(snaps[int(round(2.0 / dt))])
+    out = []
+    for backend in (SerialBackend(), ThreadedBackend(threads=2)):
+        pred = Predictor(ROVER, SOIL, TERRAIN, cfg, backend=backend)
+        out.append(pred.what_if(tel, hist, 3.0, 0.5, [(1.0, 'twist', (0.15, 0.1))]))
+    np.testing.assert_array_equal(out[0].poses, out[1].poses)
+    np.testing.assert_array_equal(out[0].failed, out[1].failed)

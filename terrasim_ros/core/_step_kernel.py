@@ -568,7 +568,6 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
     return 0
 
 
-@_jit
 def run_steps(n, mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
               pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff,
               slip_t, dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext, last_vec, last_v3,
@@ -585,6 +584,15 @@ def run_steps(n, mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
             return code
         done[0] = k + 1
     return 0
+
+
+if HAVE_NUMBA:
+    # a whole run of steps: release the GIL, so other Python threads (a node's
+    # executor, parallel rollouts) run while one rover steps
+    try:
+        run_steps = numba.njit(cache=True, nogil=True)(run_steps)
+    except RuntimeError:     # no cache locator (read-only install and home)
+        run_steps = numba.njit(cache=False, nogil=True)(run_steps)
 
 
 def _batch(k0, k1, n, stride, mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,

@@ -197,12 +197,13 @@ class LastStep(dict):
 
 
 def _info(nw, ns, vec, v3, frame, inside, w, f):
-    for a in (vec, v3, frame, inside):
+    # private copies, frozen: snapshot() can hand them out without copying again
+    for a in (vec, v3, frame, inside, w, f):
         a.flags.writeable = False
     con = object.__new__(Contacts)
     con.__dict__.update(zip(_CONTACT_FIELDS, (vec[0], v3[0], v3[1], v3[2], frame, vec[1],
                                               vec[2], v3[3], vec[3], inside)))
-    return dict(con=con, wc=w[0].copy(), ww=w[1].copy(), fn=f[0, :nw], fdp=f[1, :nw],
+    return dict(con=con, wc=w[0], ww=w[1], fn=f[0, :nw], fdp=f[1, :nw],
                 fs=f[2, :nw], mr=f[3, :nw], slip=f[4, :nw], skid=f[5, :nw], tau_w=f[6, :nw],
                 z=con.sinkage, z_eff=f[7, :nw], w_rel=f[8, :nw], tau_s=f[9, :ns])
 

@@ -75,6 +75,9 @@ class CommandError(ValueError):
 
 
 def _frozen(a) -> np.ndarray:
+    if (type(a) is np.ndarray and a.dtype == np.float64 and not a.flags.writeable
+            and (a.base is None or not a.base.flags.writeable)):
+        return a        # already frozen: a read-only array nobody can write through
     out = np.array(a, dtype=float, copy=True)
     out.flags.writeable = False
     return out

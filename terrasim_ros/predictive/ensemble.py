@@ -18,14 +18,18 @@ estimate, the others drawn from its covariance.  When members 1.. step at
 ``ensemble_dt`` != ``dt``, :meth:`Members.engine` (:data:`REFERENCE`) is
 member 0's soil and map at ``ensemble_dt``, the reference of the spread.
 
-:class:`SerialBackend` runs the members one after the other in this process.
-A batched backend (issue 10) implements the same ``run(requests)`` and slots
-in through ``Predictor(backend=...)``.
+:class:`SerialBackend` runs the members one after the other in this process,
+:class:`ThreadedBackend` (the default where numba is present and more than one
+CPU may be used) in parallel threads: the compiled step releases the GIL.
+Another backend implements the same ``run(members, requests)`` and slots in
+through ``Predictor(backend=...)``.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
@@ -314,3 +318,36 @@ class SerialBackend:
 
     def run(self, members: Members, requests: Sequence[RolloutRequest]) -> list:
         return [rollout(members.engine(r.member), r) for r in requests]
+
+
+class ThreadedBackend:
+    """Runs the members' rollouts in parallel threads of this process (``threads``,
+    default: the CPUs it may use).  Each member is its own Simulator and the
+    compiled step releases the GIL, so the rollouts run in parallel; the results
+    equal :class:`SerialBackend`'s (same members, same order)."""
+
+    name = 'threaded'
+
+    def __init__(self, threads: Optional[int] = None):
+        self.threads = int(threads) if threads else len(os.sched_getaffinity(0))
+        self._pool = None
+
+    def run(self, members: Members, requests: Sequence[RolloutRequest]) -> list:
+        if self.threads < 2 or len(requests) < 2:
+            return SerialBackend().run(members, requests)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=self.threads,
+                                            thread_name_prefix='terrasim-rollout')
+        # engine() may build a member: do it here, in order, not in the threads
+        sims = [members.engine(r.member) for r in requests]
+        futures = [self._pool.submit(rollout, sim, r) for sim, r in zip(sims, requests)]
+        return [f.result() for f in futures]
+
+
+def default_backend():
+    """:class:`ThreadedBackend` where the compiled step exists and more than one CPU
+    may be used, else :class:`SerialBackend`."""
+    from terrasim_ros.core._numba import HAVE_NUMBA
+    if HAVE_NUMBA and len(os.sched_getaffinity(0)) > 1:
+        return ThreadedBackend()
+    return SerialBackend()

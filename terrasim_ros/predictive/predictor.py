@@ -41,7 +41,7 @@ import numpy as np
 from terrasim_ros.core.dynamics import forward_kinematics, state_at_rest
 from terrasim_ros.predictive.calibration import CalibrationConfig, Calibrator
 from terrasim_ros.predictive.commands import CommandHistory, Schedule, make_event
-from terrasim_ros.predictive.ensemble import REFERENCE, Members, RolloutRequest, SerialBackend
+from terrasim_ros.predictive.ensemble import REFERENCE, Members, RolloutRequest, default_backend
 from terrasim_ros.predictive.telemetry import Telemetry, state_from_telemetry
 
 
@@ -235,7 +235,7 @@ class Predictor:
 
     ``Predictor(rover, soil, terrain, config)``: the operator's rover, soil and
     DEM (names, paths or objects as for ``Simulator``).  ``backend`` runs the
-    member rollouts (default :class:`SerialBackend`).
+    member rollouts (default ``ensemble.default_backend()``: parallel threads).
     """
 
     def __init__(self, rover, soil, terrain, config: PredictorConfig = PredictorConfig(), *,
@@ -246,7 +246,7 @@ class Predictor:
                                dem_correlation=config.dem_correlation, dt=config.dt,
                                ensemble_dt=config.ensemble_dt, seed=config.seed)
         self.model = self.members.nominal.model
-        self.backend = backend or SerialBackend()
+        self.backend = backend or default_backend()
         self.stability_limit = static_stability_limit(self.model)
         self._abort = threading.Event()
         self.calibrator = None
