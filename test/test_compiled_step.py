@@ -27,8 +27,11 @@ def _state(sim):
 
 
 def _drive(compiled, rover, soil, terrain, yaw, script, chunk):
-    sim = Simulator(rover, soil, terrain, compiled=compiled)
+    # both from the reference set-down (compared on its own below), so the
+    # drives start from one state
+    sim = Simulator(rover, soil, terrain, compiled=False)
     sim.reset(0.5, 0.5, yaw)
+    sim._compiled = compiled
     out = []
     for kind, a, b, steps in script:
         if kind == 'twist':
@@ -154,3 +157,26 @@ def test_steps_the_kernel_hands_back_are_retried_by_the_reference_path():
         out[compiled] = (sim.substep_retries, np.array(rows))
     assert out[True][0] == out[False][0] >= 1
     np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize('rover,soil,terrain,yaw', [
+    ('el_dorado_ii', 'toyoura_flat', 'random:7', 0.3),
+    ('rocker_bogie_6w', 'lunar_regolith', 'slope:15', 2.0)])
+def test_compiled_set_down_reproduces_the_reference_set_down(rover, soil, terrain, yaw):
+    """The set-down's settling loop runs compiled too: same rest state, same holding
+    torques, and the drive after it agrees."""
+    sims = {}
+    for compiled in (False, True):
+        sim = Simulator(rover, soil, terrain, compiled=compiled)
+        sim.reset(0.5, 0.5, yaw)
+        sims[compiled] = sim
+    a, b = sims[False], sims[True]
+    np.testing.assert_allclose(_state(b), _state(a), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(b._motors.integral, a._motors.integral, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(b.snapshot().normal_forces, a.snapshot().normal_forces,
+                               rtol=0, atol=1e-9 * a._weight)
+    assert b.time == a.time == 0.0 and b.steps == a.steps == 0
+    for s in (a, b):
+        s.set_body_twist(0.1, 0.1)
+        s.step(100)
+    np.testing.assert_allclose(_state(b), _state(a), rtol=1e-12, atol=1e-12)

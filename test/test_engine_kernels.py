@@ -35,15 +35,18 @@ def _record(monkeypatch, names):
 
 
 def _runs():
+    """Runs through the reference step (the Python stages call the kernels one
+    by one, where they can be recorded; the compiled step calls them inside one
+    compiled call)."""
     sims = []
-    s = Simulator('el_dorado_ii', 'toyoura_flat', 'random:3')
+    s = Simulator('el_dorado_ii', 'toyoura_flat', 'random:3', compiled=False)
     s.reset(1.0, 1.0, 0.4)
     s.set_body_twist(0.15, 0.2)
     sims.append((s, 40))
-    s = Simulator('el_dorado_ii', 'toyoura_flat', 'slope:12')
+    s = Simulator('el_dorado_ii', 'toyoura_flat', 'slope:12', compiled=False)
     s.set_wheel_speeds(np.full(s.nw, 1.0))
     sims.append((s, 30))
-    s = Simulator('el_dorado_ii', 'toyoura_flat', 'flat')
+    s = Simulator('el_dorado_ii', 'toyoura_flat', 'flat', compiled=False)
     s.reset(0.0, 0.0, 0.0, drop_height=0.02)
     sims.append((s, 40))
     return sims

@@ -49,7 +49,8 @@ CODES = {1: 'contact kernel refused the input', 2: 'force kernel refused the inp
 #: Layout of the step-constant vector ``kc``.
 KC = ('slip_speed_epsilon', 'sinkage_slip_length', 'rest_time', 'stop_stiffness',
       'stop_damping', 'max_base_speed', 'max_base_rate', 'speed_band', 'cos_max_entry',
-      'beta_max', 'gravity', 'motor_dt', 'servo_dt', 'limiter_dt', 'mobility_dt', 'dz')
+      'beta_max', 'gravity', 'motor_dt', 'servo_dt', 'limiter_dt', 'mobility_dt', 'dz',
+      'settle_brake')
 
 
 @_jit
@@ -143,8 +144,10 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
     """One step (see the module docstring).  Returns 0 (committed) or a code of
     :data:`CODES` (nothing changed).
 
-    ``sc`` (8,): split (0/1), w_bar (N), energy (J), stall, slide, mobility code,
-    twist mode (0/1), raw steering (0/1).  ``lstate`` (8,): limiter value (2),
+    ``sc`` (10,): split (0/1), w_bar (N), energy (J), stall, slide, mobility code,
+    twist mode (0/1), raw steering (0/1), settling (0/1: the set-down's braked
+    step of ``step.advance(settling=True)``: no command stage, overshoot check or
+    mobility; the holding torques go to ``last_f[10]``), unused.  ``lstate`` (8,): limiter value (2),
     rate (2), target (2), heading (2).  ``last_*``: the step's contact and force
     fields for the snapshot (see ``core.compiled``)."""
     parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par, mount, wjf, grav = mc
@@ -173,7 +176,8 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
     hd = np.empty(2)
     hd[0] = lstate[6]
     hd[1] = lstate[7]
-    twist = sc[6] != 0.0
+    settling = sc[8] != 0.0
+    twist = sc[6] != 0.0 and not settling
     if twist:
         _limiter_step(lstate[0:2], lstate[2:4], lstate[4:6], vmax, acc, dec, jerk, kc[13], lv, lr)
         if lstate[4] != 0.0 or lstate[5] != 0.0:
@@ -298,7 +302,7 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
     D = np.zeros(nv)
     K = np.zeros(nv)
     for k in range(nw):
-        D[wheel_dof[k]] = damp_w[k]
+        D[wheel_dof[k]] = damp_w[k] + kc[16] if settling else damp_w[k]
     for j in range(ns):
         D[steer_dof[j]] = damp_s[j]
         K[steer_dof[j]] = stiff_s[j]
@@ -383,7 +387,7 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
     if stats[3] < 0.0:
         return 11
     # overshoot (Simulator._overshoot): a wheel jumping past its limit in one step
-    for k in range(nw):
+    for k in range(nw if not settling else 0):
         w1 = v_new[wheel_dof[k]]
         if abs(w1) > 1.1 * max_speed[k] + 0.1 and abs(w1 - w_rel[k]) > 0.5 * max_speed[k]:
             return 12
@@ -441,6 +445,9 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         last_f[6, i] = tau_w[i]
         last_f[7, i] = z_eff[i]
         last_f[8, i] = w_rel[i]
+        if settling:
+            # torque the wheel motors must hold at rest (step.advance, settling)
+            last_f[10, i] = tau_w[i] - fgen[wheel_dof[i]]
     for j in range(ns):
         last_f[9, j] = tau_s[j]
     for p in range(nv):
@@ -537,6 +544,8 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         lstate[3] = lr[1]
         lstate[6] = hd[0]
         lstate[7] = hd[1]
+    if settling:
+        return 0
     # mobility (Simulator._update_mobility, mobility.MobilityMonitor.update)
     mdt = kc[14]
     a1 = 1.0 - math.exp(-mdt / 1.0)
@@ -583,6 +592,40 @@ def run_steps(n, mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         if code:
             return code
         done[0] = k + 1
+    return 0
+
+
+@_jit
+def settle_steps(n_max, n_min, keep, mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
+                 pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff,
+                 slip_t, dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext, last_vec, last_v3,
+                 last_frame, last_inside, last_w, last_f, C_out, done):
+    """The set-down's settling loop (setdown.set_down): up to ``n_max`` steps with
+    the wheels braked (``sc[8]`` = 1), each followed by zeroed slip states and
+    velocities damped by ``keep``; stops once, from step ``n_min`` on, every
+    velocity is below 1e-4.  ``done[0]`` = steps committed, ``done[1]`` = 1 if it
+    converged.  Returns 0 or the code of the step that was not committed."""
+    done[0] = 0
+    done[1] = 0
+    for i in range(n_max):
+        code = step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
+                         pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff,
+                         dir_eff, slip_t, dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext,
+                         last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out)
+        if code:
+            return code
+        done[0] = i + 1
+        for k in range(slip_eff.shape[0]):
+            slip_eff[k] = 0.0
+            slip_z[k] = 0.0
+            skid_eff[k] = 0.0
+        m = 0.0
+        for p in range(v.shape[0]):
+            v[p] *= keep
+            m = max(m, abs(v[p]))
+        if i >= n_min and m < 1e-4:
+            done[1] = 1
+            return 0
     return 0
 
 

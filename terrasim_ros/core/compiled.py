@@ -28,15 +28,16 @@ from terrasim_ros.core._numba import HAVE_NUMBA
 from terrasim_ros.core.contact import Contacts, _grid_consts, _CONTACT_FIELDS
 from terrasim_ros.core.mobility import STATES
 
-__all__ = ['available', 'run', 'pack', 'state_arrays', 'write_back', 'LastStep']
+__all__ = ['available', 'run', 'settle', 'pack', 'state_arrays', 'write_back', 'LastStep']
 
 _EMPTY = np.zeros(0)
 
 
-def available(sim) -> bool:
+def available(sim, *, settling: bool = False) -> bool:
     """True if ``sim`` can step through the compiled kernel (numba present, the
-    one-pass dynamics in use, not settling, not switched off)."""
-    return HAVE_NUMBA and sim._compiled and sim._fast_terms and not sim._settling
+    one-pass dynamics in use, not switched off; not settling unless ``settling``)."""
+    return (HAVE_NUMBA and sim._compiled and sim._fast_terms
+            and (settling or not sim._settling))
 
 
 def _f(a) -> np.ndarray:
@@ -98,7 +99,8 @@ def _pack(sim):
     kc = np.array([_step.SLIP_SPEED_EPSILON, _step.SINKAGE_SLIP_LENGTH, _step.SLIP_REST_TIME,
                    _step.JOINT_STOP_STIFFNESS, _step.JOINT_STOP_DAMPING, _step._MAX_BASE_SPEED,
                    _step._MAX_BASE_RATE, _act.SPEED_BAND, math.cos(_tm.DEFAULT_MAX_ENTRY_ANGLE),
-                   _tm._BETA_MAX, sim._g, mo.dt, sv.dt, li.dt, sim._mobility.dt, _step._DZ],
+                   _tm._BETA_MAX, sim._g, mo.dt, sv.dt, li.dt, sim._mobility.dt, _step._DZ,
+                   _step._SETTLE_BRAKE],
                   dtype=np.float64)
     si, slo, shi = sim._stops
     ix = (_i(sim._wheel_red), _i(sim._steer_red), _i(sim._wheel_dof), _i(sim._steer_dof), _i(si))
@@ -119,7 +121,7 @@ def state_arrays(sim):
     mob = sim._mobility
     sc = np.array([1.0 if sim._split else 0.0, sim._w_bar, sim._energy, mob._stall, mob._slide,
                    float(STATES.index(mob.state)), 1.0 if sim._twist_mode else 0.0,
-                   1.0 if sim._raw_steering else 0.0])
+                   1.0 if sim._raw_steering else 0.0, 1.0 if sim._settling else 0.0, 0.0])
     lstate = np.concatenate([li.value, li.rate, li.target, sim._heading]).astype(float)
     integral = _f(sim._motors.integral).copy()
     sref = _f(sim._servos.reference).copy()
@@ -139,10 +141,10 @@ def state_arrays(sim):
 def _buffers(sim):
     b = sim.__dict__.get('_kbuf')
     nw, ns, nv = sim.nw, sim.ns, sim.model.nv
-    if b is None or b[0].shape[1] != nw:
+    if b is None or b[0].shape[1] != nw or b[5].shape[0] != 11:
         b = (np.empty((4, nw)), np.empty((4, nw, 3)), np.empty((nw, 3, 3)),
              np.empty(nw, dtype=np.bool_), np.empty((2, nw, 6)),
-             np.zeros((10, max(nw, ns))), np.empty((nv, nv)))
+             np.zeros((11, max(nw, ns))), np.empty((nv, nv)))
         sim._kbuf = b
     return b
 
@@ -231,6 +233,29 @@ def write_back(sim, arrays, done: int) -> None:
     sim._heading = lstate[6:8].copy()
     sim._steps += done
     sim._time = sim._steps * sim.dt
+
+
+def settle(sim, n_max: int, n_min: int, keep: float):
+    """The set-down's settling loop (``setdown.set_down``) in one compiled call.
+    Returns ``(done, converged, code)``: steps committed, whether the rover came
+    to rest, and 0 or the code of the step that was not committed (the caller
+    goes on with the reference loop from step ``done``)."""
+    from terrasim_ros.core._step_kernel import settle_steps
+    args = pack(sim)
+    arrays = state_arrays(sim)
+    buf = _buffers(sim)
+    buf[5][0, :sim.nw] = sim._fn_prev
+    done = np.zeros(2, dtype=np.int64)
+    code = settle_steps(int(n_max), int(n_min), float(keep), *args, sim._prm,
+                        _tm._soil_params(sim.soil), *arrays, *buf, done)
+    k = int(done[0])
+    if k:
+        write_back(sim, arrays, k)
+        sim._last = LastStep(sim.nw, sim.ns, tuple(a.copy() for a in buf[:6]))
+        sim._fn_prev = buf[5][0, :sim.nw].copy()
+        sim._C = buf[6].copy()
+        sim._hold = buf[5][10, :sim.nw].copy()
+    return k, bool(done[1]), int(code)
 
 
 def run(sim, n: int):

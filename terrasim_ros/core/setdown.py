@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from terrasim_ros.core import compiled as _compiled
 from terrasim_ros.core import dynamics as _dyn
 from terrasim_ros.core.contact import wheel_contacts
 from terrasim_ros.core.spatial import quat_to_matrix
@@ -77,7 +78,14 @@ def set_down(sim, x: float, y: float, yaw: float) -> None:
         n_max = max(1, int(round(sim.settle_time / sim.dt)))
         n_min = max(1, int(round(0.05 / sim.dt)))
         keep = 0.9 ** (sim.dt / 0.002)
-        for i in range(n_max):
+        start = 0
+        if _compiled.available(sim, settling=True):
+            # the loop below in one compiled call; a step it does not commit is
+            # taken (and raises, if it must) by the loop from there on
+            start, converged, code = _compiled.settle(sim, n_max, n_min, keep)
+            if converged or (not code and start >= n_max):
+                start = n_max
+        for i in range(start, n_max):
             advance(sim, settling=True)
             # the rover is nominally at rest: no slip-sinkage while it settles
             # (a braked wheel pushed along by the suspension would otherwise
