@@ -119,6 +119,16 @@ def batch(K: int) -> int:
     if not HAVE_NUMBA:
         print('batch: numba is not installed: the compiled path cannot run', file=sys.stderr)
         return 1
+    # how the cost grows with K (5 s each, same scenario family)
+    for k in sorted({1, 4, 16} - {K}):
+        bk = BatchSimulator('el_dorado_ii', [SOILS[i % len(SOILS)] for i in range(k)], 'random:7', k)
+        bk.set_command_schedules(_schedules(k, 5.0, seed=2))
+        t0 = time.perf_counter()
+        rk = bk.run(5.0, sample_dt=0.1)
+        w = time.perf_counter() - t0
+        print(f'batch: K={k:3d}: {k * 1000 / w:8.0f} rollout steps/s '
+              f'({w / (k * 1000) * 1e6:.1f} us per rollout step; fallback {int(rk.fallback_steps.sum())})',
+              flush=True)
     soils = [SOILS[k % len(SOILS)] for k in range(K)]
     sched = _schedules(K, SIM_TIME)
     b = BatchSimulator('el_dorado_ii', soils, 'random:7', K)
