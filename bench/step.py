@@ -122,6 +122,7 @@ def batch(K: int) -> int:
     # how the cost grows with K (5 s each, same scenario family)
     for k in sorted({1, 4, 16} - {K}):
         bk = BatchSimulator('el_dorado_ii', [SOILS[i % len(SOILS)] for i in range(k)], 'random:7', k)
+        bk.run(0.05)                            # kernels loaded, threads started
         bk.set_command_schedules(_schedules(k, 5.0, seed=2))
         t0 = time.perf_counter()
         rk = bk.run(5.0, sample_dt=0.1)
