@@ -67,6 +67,9 @@ class SensorSuite:
         self.base_frame = base_frame
         self._last_step = None
 
+    IMU = IMU                #: topic names, as attributes for callers holding a suite
+    WHEEL_ODOM = WHEEL_ODOM
+
     def topics(self) -> list:
         """Topic-table rows (:class:`~terrasim_ros.ros_messages.TopicSpec`) of the enabled sensors."""
         from terrasim_ros.ros_messages import TopicSpec
@@ -84,38 +87,51 @@ class SensorSuite:
                                   f'{s.rate:g} Hz'))
         return rows
 
-    def messages(self, snapshot) -> list:
-        """``(topic, message)`` of the samples due at this Snapshot (possibly none)."""
+    def samples(self, snapshot) -> tuple:
+        """Feed one Snapshot to the sensors: ``(ImuSample or None, OdometrySample or None)`` due now.
+
+        A step counter that went back (the engine was reset) restarts both sensors first."""
         step = getattr(snapshot, 'step', None)
         if step is not None and self._last_step is not None and int(step) < self._last_step:
             for sensor in (self.imu, self.odometry):
                 if sensor is not None:
                     sensor.reset()
         self._last_step = None if step is None else int(step)
+        imu = self.imu.update(snapshot) if self.imu is not None else None
+        odom = self.odometry.update(snapshot) if self.odometry is not None else None
+        return imu, odom
+
+    def imu_message(self, s) -> ImuMsg:
+        """sensor_msgs/Imu of one :class:`~terrasim_ros.core.sensors.ImuSample`."""
+        msg = ImuMsg(header=Header(stamp=_stamp(s.time), frame_id=self.base_frame))
+        msg.orientation = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+        msg.orientation_covariance[0] = -1.0
+        msg.linear_acceleration = _vec(s.linear_acceleration)
+        msg.linear_acceleration_covariance = _flat(s.linear_acceleration_covariance)
+        msg.angular_velocity = _vec(s.angular_velocity)
+        msg.angular_velocity_covariance = _flat(s.angular_velocity_covariance)
+        return msg
+
+    def odometry_message(self, o) -> Odometry:
+        """nav_msgs/Odometry of one :class:`~terrasim_ros.core.sensors.OdometrySample`."""
+        msg = Odometry(header=Header(stamp=_stamp(o.time), frame_id=self.odom_frame),
+                       child_frame_id=self.base_frame)
+        x, y, yaw = o.pose
+        msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+        msg.pose.pose.orientation = Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw),
+                                               w=math.cos(0.5 * yaw))
+        msg.pose.covariance = _flat(o.pose_covariance)
+        msg.twist.twist.linear = _vec((o.twist[0], o.twist[1], 0.0))
+        msg.twist.twist.angular = _vec((0.0, 0.0, o.twist[2]))
+        msg.twist.covariance = _flat(o.twist_covariance)
+        return msg
+
+    def messages(self, snapshot) -> list:
+        """``(topic, message)`` of the samples due at this Snapshot (possibly none)."""
+        imu, odom = self.samples(snapshot)
         out = []
-        if self.imu is not None:
-            s = self.imu.update(snapshot)
-            if s is not None:
-                msg = ImuMsg(header=Header(stamp=_stamp(s.time), frame_id=self.base_frame))
-                msg.orientation = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-                msg.orientation_covariance[0] = -1.0
-                msg.linear_acceleration = _vec(s.linear_acceleration)
-                msg.linear_acceleration_covariance = _flat(s.linear_acceleration_covariance)
-                msg.angular_velocity = _vec(s.angular_velocity)
-                msg.angular_velocity_covariance = _flat(s.angular_velocity_covariance)
-                out.append((IMU, msg))
-        if self.odometry is not None:
-            o = self.odometry.update(snapshot)
-            if o is not None:
-                msg = Odometry(header=Header(stamp=_stamp(o.time), frame_id=self.odom_frame),
-                               child_frame_id=self.base_frame)
-                x, y, yaw = o.pose
-                msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
-                msg.pose.pose.orientation = Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw),
-                                                       w=math.cos(0.5 * yaw))
-                msg.pose.covariance = _flat(o.pose_covariance)
-                msg.twist.twist.linear = _vec((o.twist[0], o.twist[1], 0.0))
-                msg.twist.twist.angular = _vec((0.0, 0.0, o.twist[2]))
-                msg.twist.covariance = _flat(o.twist_covariance)
-                out.append((WHEEL_ODOM, msg))
+        if imu is not None:
+            out.append((IMU, self.imu_message(imu)))
+        if odom is not None:
+            out.append((WHEEL_ODOM, self.odometry_message(odom)))
         return out

@@ -1,0 +1,439 @@
+"""The simulator node's per-tick state topics as serialized CDR, filled in place (no message objects).
+
+Building ~20 ROS message objects per publish tick and letting rclpy convert
+each one to C for publishing cost the node about a quarter of a core at the
+default 50 Hz (issue 10).  The structure of those messages never changes
+while the node runs (frame ids, joint and wheel names, sequence lengths are
+fixed), only their numbers and stamps do.  So:
+
+- :class:`CdrTemplate` serializes one reference message (built by the
+  ordinary builders of :mod:`terrasim_ros.ros_messages` /
+  :mod:`terrasim_ros.sensor_messages`) once, with every variable ``float64``
+  and every ``builtin_interfaces/Time`` set to a distinct sentinel, and finds
+  their byte offsets in the CDR; each tick it writes the new values there
+  with one numpy fancy assignment and returns ``bytes`` that rclpy publishes
+  as they are (``Publisher.publish(bytes)``) and the recorder writes as they
+  are (a bag stores CDR).
+- :class:`StateSerializer` computes, per Snapshot, the values of every state
+  topic (``/clock``, ``odom``, ``joint_states``, the per-wheel topics,
+  ``/tf``, ``imu``, ``wheel_odom``) vectorised, with the same numpy
+  operations the reference builders use (so the numbers are bit-identical),
+  and checks, the first time each topic is built, that the filled template
+  deserializes to exactly the reference message for that same input.  If that check fails (a message layout
+  this module does not understand) it says so once and that topic goes on
+  through the reference builder.
+
+A non-finite or malformed Snapshot takes the reference path, which raises
+the same :class:`~terrasim_ros.ros_messages.SnapshotError` as before.
+"""
+from __future__ import annotations
+
+import math
+import struct
+from typing import Any, Callable, Optional, Sequence
+
+import numpy as np
+from rclpy.serialization import deserialize_message, serialize_message
+
+from terrasim_ros import ros_messages as rm
+from terrasim_ros.core.spatial import quat_to_matrix
+
+__all__ = ['CdrTemplate', 'TemplateError', 'StateSerializer', 'matrices_to_quats']
+
+#: Sentinel bit patterns (little-endian): distinctive, finite, never a real value.
+_DOUBLE_BASE = 0x0123_4567_89A0_0000
+_SEC_BASE = 0x35C6_0000
+_NSEC_BASE = 0xB5C7_0000
+
+
+class TemplateError(RuntimeError):
+    """A message whose CDR this module cannot template (sentinel not found exactly once, ...)."""
+
+
+def _get(obj, path):
+    for key in path:
+        obj = obj[key] if isinstance(key, int) else getattr(obj, key)
+    return obj
+
+
+def _set(obj, path, value):
+    parent = _get(obj, path[:-1])
+    key = path[-1]
+    if isinstance(key, int):
+        parent[key] = value
+    else:
+        setattr(parent, key, value)
+
+
+def _find_once(data: bytes, pattern: bytes, what: str) -> int:
+    at = data.find(pattern)
+    if at < 0 or data.find(pattern, at + 1) >= 0:
+        raise TemplateError(f'{what}: sentinel found {"no" if at < 0 else "more than one"} time')
+    return at
+
+
+class CdrTemplate:
+    """The serialized form of one message type with fixed structure and variable numbers.
+
+    ``msg``: a message whose strings and sequence lengths are final (it is
+    copied, not modified); ``doubles``: paths (tuples of attribute names
+    and sequence indices, e.g. ``('pose', 'pose', 'position', 'x')``,
+    ``('position', 2)``) of the float64 fields that change, in the order
+    :meth:`fill` takes their values; ``stamps``: paths of the
+    ``builtin_interfaces/Time`` fields that change (all get the same time).
+    Raises TemplateError when a field cannot be located in the CDR.
+    """
+
+    def __init__(self, msg, doubles: Sequence[tuple] = (), stamps: Sequence[tuple] = ()):
+        self.msg_type = type(msg)
+        # a fresh tree: the builders share sub-messages (one Time in every header)
+        work = deserialize_message(serialize_message(msg), self.msg_type)
+        sentinels = np.arange(len(doubles), dtype='<u8') + np.uint64(_DOUBLE_BASE)
+        for path, bits in zip(doubles, sentinels.view('<f8').tolist()):
+            _set(work, path, bits)
+        for k, path in enumerate(stamps):
+            t = _get(work, path)
+            t.sec, t.nanosec = _SEC_BASE + k, _NSEC_BASE + k
+        data = serialize_message(work)
+        if len(data) < 4 or data[0] != 0 or data[1] % 2 != 1:
+            raise TemplateError(f'{self.msg_type.__name__}: not little-endian CDR '
+                                f'(header {data[:4].hex()})')
+        offsets = [_find_once(data, s.tobytes(), f'{self.msg_type.__name__} {path}')
+                   for s, path in zip(sentinels, doubles)]
+        sec = [_find_once(data, struct.pack('<i', _SEC_BASE + k), f'{path}.sec')
+               for k, path in enumerate(stamps)]
+        nsec = [_find_once(data, struct.pack('<I', _NSEC_BASE + k), f'{path}.nanosec')
+                for k, path in enumerate(stamps)]
+        self._double_idx = (np.asarray(offsets, dtype=np.intp).reshape(-1, 1)
+                            + np.arange(8, dtype=np.intp))
+        self._stamp_idx = np.concatenate(
+            [np.asarray(sec, dtype=np.intp).reshape(-1, 1) + np.arange(4, dtype=np.intp),
+             np.asarray(nsec, dtype=np.intp).reshape(-1, 1) + np.arange(4, dtype=np.intp)],
+            axis=1)
+        used = np.concatenate([self._double_idx.ravel(), self._stamp_idx.ravel()])
+        if np.unique(used).size != used.size:
+            raise TemplateError(f'{self.msg_type.__name__}: overlapping fields')
+        self.size = len(doubles)
+        self._buf = bytearray(data)
+        self._u8 = np.frombuffer(self._buf, dtype=np.uint8)
+
+    def fill(self, values: np.ndarray, sec: int = 0, nanosec: int = 0) -> bytes:
+        """The serialized message with ``values`` (size,) float64 and every stamp (sec, nanosec)."""
+        if self.size:
+            self._u8[self._double_idx] = np.ascontiguousarray(
+                values, dtype='<f8').view(np.uint8).reshape(self.size, 8)
+        if self._stamp_idx.shape[0]:
+            self._u8[self._stamp_idx] = np.frombuffer(struct.pack('<iI', sec, nanosec),
+                                                      dtype=np.uint8)
+        return bytes(self._buf)
+
+
+def matrices_to_quats(m: np.ndarray) -> np.ndarray:
+    """``core.spatial.matrix_to_quat`` of each rotation matrix of ``m`` (n, 3, 3) -> (n, 4).
+
+    The same arithmetic, branch by branch, vectorised (bit-identical results;
+    test_node_serialized.py checks that against the core function).
+    """
+    m = np.asarray(m, dtype=float)
+    n = m.shape[0]
+    out = np.empty((n, 4))
+    trace = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    pos = trace > 0.0
+    if pos.all():
+        s = 2.0 * np.sqrt(trace + 1.0)
+        out[:, 0] = (m[:, 2, 1] - m[:, 1, 2]) / s
+        out[:, 1] = (m[:, 0, 2] - m[:, 2, 0]) / s
+        out[:, 2] = (m[:, 1, 0] - m[:, 0, 1]) / s
+        out[:, 3] = 0.25 * s
+    else:
+        for k in range(n):          # rare: fall back to the per-matrix branches
+            out[k] = _one_quat_raw(m[k])
+    norm = np.sqrt((out[:, None, :] @ out[:, :, None])[:, 0, 0])
+    out /= norm[:, None]
+    neg = out[:, 3] < 0
+    if neg.any():
+        out[neg] = -out[neg]
+    return out
+
+
+def _one_quat_raw(m):
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0.0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        return np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
+                         (m[1, 0] - m[0, 1]) / s, 0.25 * s])
+    i = int(np.argmax([m[0, 0], m[1, 1], m[2, 2]]))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * np.sqrt(max(1.0 + m[i, i] - m[j, j] - m[k, k], 0.0))
+    q = np.empty(4)
+    q[i] = 0.25 * s
+    q[j] = (m[j, i] + m[i, j]) / s
+    q[k] = (m[k, i] + m[i, k]) / s
+    q[3] = (m[k, j] - m[j, k]) / s
+    return q
+
+
+_XYZ = ('x', 'y', 'z')
+_XYZW = ('x', 'y', 'z', 'w')
+
+
+def _vec_paths(prefix, names=_XYZ):
+    return [prefix + (c,) for c in names]
+
+
+def _stamp_parts(time_s: float) -> tuple:
+    return divmod(rm.to_nanoseconds(time_s), 1_000_000_000)
+
+
+class _Topic:
+    """One state topic: its reference builder, its template paths, built lazily and checked."""
+
+    def __init__(self, name: str, doubles: Callable[[Any], list], stamps: Sequence[tuple]):
+        self.name = name
+        self.doubles = doubles        # reference message -> list of double paths
+        self.stamps = tuple(stamps)
+        self.template: Optional[CdrTemplate] = None
+        self.broken = False
+
+
+class StateSerializer:
+    """Serialized state topics of the simulator node, one call per publish tick.
+
+    ``odom_frame``, ``base_frame``, ``link_tree`` (or None) and
+    ``include_tf`` as for :func:`terrasim_ros.ros_messages.snapshot_messages`;
+    ``sensors``: the node's :class:`~terrasim_ros.sensor_messages.SensorSuite`
+    (or None); ``log``: callable giving a logger (for the one warning of a
+    topic that falls back to the reference builder).
+    """
+
+    def __init__(self, *, odom_frame: str, base_frame: str, link_tree=None,
+                 include_tf: Optional[bool] = None, sensors=None, log=None):
+        self.odom_frame = odom_frame
+        self.base_frame = base_frame
+        self.link_tree = link_tree
+        self.include_tf = rm.TF_AVAILABLE if include_tf is None else bool(include_tf)
+        self.sensors = sensors
+        self._log = log
+        self._topics: dict = {}
+        self._wheels: Optional[tuple] = None
+
+    # ------------------------------------------------------------------ templates
+    def _warn(self, text):
+        if self._log is not None:
+            self._log().warning(text)
+
+    def _serialize(self, name, doubles, stamps, values, time_s, reference: Callable):
+        """Bytes of topic ``name`` (template filled with ``values`` at ``time_s``), or the
+        reference message itself when the topic has no usable template."""
+        topic = self._topics.get(name)
+        if topic is None:
+            topic = self._topics[name] = _Topic(name, doubles, stamps)
+        if topic.broken:
+            return reference()
+        sec, nsec = _stamp_parts(time_s)
+        if topic.template is None:
+            ref = reference()
+            try:
+                template = CdrTemplate(ref, topic.doubles(ref), topic.stamps)
+                data = template.fill(values, sec, nsec)
+                # (compared as messages: CDR alignment padding is not initialised by rclpy)
+                if deserialize_message(data, type(ref)) != ref:
+                    raise TemplateError('filled template differs from the reference message')
+            except (TemplateError, ValueError, TypeError, AttributeError, IndexError) as exc:
+                topic.broken = True
+                self._warn(f'{name}: published through message objects (slower): {exc}')
+                return ref
+            topic.template = template
+            return data
+        return topic.template.fill(values, sec, nsec)
+
+    # ------------------------------------------------------------------ per tick
+    def messages(self, snapshot) -> list:
+        """``(topic, bytes or message)`` of every state topic due at ``snapshot``, in the order of
+        :func:`~terrasim_ros.ros_messages.snapshot_messages` followed by the sensors'.
+
+        Raises :class:`~terrasim_ros.ros_messages.SnapshotError` on a malformed
+        or non-finite Snapshot (from the reference builders)."""
+        try:
+            out = self._state_messages(snapshot)
+        except rm.SnapshotError:
+            raise
+        except (ValueError, TypeError, IndexError, AttributeError):
+            # shapes or types this fast path does not expect: the reference
+            # builders give the same messages or the proper SnapshotError
+            out = rm.snapshot_messages(snapshot, odom_frame=self.odom_frame,
+                                       base_frame=self.base_frame,
+                                       include_tf=self.include_tf, link_tree=self.link_tree)
+        if self.sensors is not None:
+            out += self._sensor_messages(snapshot)
+        return out
+
+    def _reference(self, snapshot):
+        return rm.snapshot_messages(snapshot, odom_frame=self.odom_frame,
+                                    base_frame=self.base_frame, include_tf=self.include_tf,
+                                    link_tree=self.link_tree)
+
+    def _state_messages(self, snapshot) -> list:
+        t = float(snapshot.time)
+        p = np.asarray(snapshot.base_position, dtype=float)
+        q = np.asarray(snapshot.base_quaternion, dtype=float)
+        v = np.asarray(snapshot.base_linear_velocity, dtype=float)
+        w = np.asarray(snapshot.base_angular_velocity, dtype=float)
+        jp = np.asarray(snapshot.joint_positions, dtype=float)
+        jv = np.asarray(snapshot.joint_velocities, dtype=float)
+        je = np.asarray(snapshot.joint_efforts, dtype=float)
+        wrenches = np.asarray(snapshot.wheel_wrenches, dtype=float)
+        slip = np.asarray(snapshot.slip, dtype=float)
+        skid = np.asarray(snapshot.skid, dtype=float)
+        sink = np.asarray(snapshot.sinkage, dtype=float)
+        wheels = tuple(snapshot.wheel_names)
+        nw, nj = len(wheels), len(snapshot.joint_names)
+        if (p.shape != (3,) or q.shape != (4,) or v.shape != (3,) or w.shape != (3,)
+                or jp.shape != (nj,) or jv.shape != (nj,) or je.shape != (nj,)
+                or wrenches.shape != (nw, 6) or slip.shape != (nw,) or skid.shape != (nw,)
+                or sink.shape != (nw,)):
+            return self._reference(snapshot)
+        raw = [p, q, v, w, jp, jv, je, wrenches.ravel(), slip, skid, sink]
+        if self.include_tf:
+            points = np.asarray(snapshot.contact_points, dtype=float)
+            frames = np.asarray(snapshot.contact_frames, dtype=float)
+            if points.shape != (nw, 3) or frames.shape != (nw, 3, 3):
+                return self._reference(snapshot)
+            raw += [points.ravel(), frames.ravel()]
+        if not (math.isfinite(t) and t >= 0.0 and np.isfinite(np.concatenate(raw)).all()):
+            return self._reference(snapshot)        # raises the SnapshotError naming the field
+        if self._wheels is None:
+            self._wheels = wheels
+        elif wheels != self._wheels:
+            return self._reference(snapshot)
+        reference: list = []
+
+        def ref(k):
+            def build():
+                if not reference:
+                    reference.extend(self._reference(snapshot))
+                return reference[k][1]
+            return build
+
+        # odometry: the same operations as ros_messages.odometry_message / base_twist_in_base_frame
+        qn = q / np.linalg.norm(q)
+        rot = quat_to_matrix(qn)
+        odom = np.concatenate([p, qn, rot.T @ v, rot.T @ w])
+        out = [(rm.CLOCK, self._serialize(rm.CLOCK, _no_doubles, [('clock',)], (), t, ref(0))),
+               (rm.ODOM, self._serialize(rm.ODOM, _odom_doubles, [('header', 'stamp')], odom, t,
+                                         ref(1))),
+               (rm.JOINT_STATES, self._serialize(
+                   rm.JOINT_STATES, _joint_doubles, [('header', 'stamp')],
+                   np.concatenate([jp, jv, je]), t, ref(2)))]
+        k = 3
+        for i, wheel in enumerate(wheels):
+            base = f'wheels/{wheel}/'
+            out.append((base + 'wrench', self._serialize(
+                base + 'wrench', _wrench_doubles, [('header', 'stamp')], wrenches[i], t,
+                ref(k))))
+            for j, (leaf, arr) in enumerate((('slip', slip), ('skid_angle', skid),
+                                             ('sinkage', sink))):
+                out.append((base + leaf, self._serialize(
+                    base + leaf, _float64_doubles, (), arr[i:i + 1], t, ref(k + 1 + j))))
+            k += 4
+        if self.include_tf:
+            out.append((rm.TF, self._serialize(
+                rm.TF, _tf_doubles, _tf_stamps(len(wheels) + 1 + self._n_links()),
+                self._tf_values(p, qn, points, frames, jp), t, ref(k))))
+        return out
+
+    def _n_links(self) -> int:
+        return 0 if self.link_tree is None else len(self.link_tree.children)
+
+    def _tf_values(self, p, qn, points, frames, jp) -> np.ndarray:
+        """(n_transforms * 7,) translation xyz + rotation xyzw of every /tf transform, in order."""
+        rows = [np.concatenate([p, qn])[None, :],
+                np.concatenate([points, matrices_to_quats(frames)], axis=1)]
+        if self.link_tree is not None and self._n_links():
+            from terrasim_ros.core.link_frames import movable_transforms
+            try:
+                rot, xyz = movable_transforms(self.link_tree, jp)
+            except ValueError as exc:
+                raise rm.SnapshotError(f'snapshot.joint_positions: {exc}') from None
+            rows.append(np.concatenate([np.asarray(xyz, float),
+                                        matrices_to_quats(np.asarray(rot, float))], axis=1))
+        return np.concatenate(rows, axis=0).ravel()
+
+    def _sensor_messages(self, snapshot) -> list:
+        imu_sample, odom_sample = self.sensors.samples(snapshot)
+        out = []
+        if imu_sample is not None:
+            s = imu_sample
+            values = np.concatenate([
+                np.asarray(s.linear_acceleration, float).ravel(),
+                np.asarray(s.linear_acceleration_covariance, float).ravel(),
+                np.asarray(s.angular_velocity, float).ravel(),
+                np.asarray(s.angular_velocity_covariance, float).ravel()])
+            out.append((self.sensors.IMU, self._serialize(
+                self.sensors.IMU, _imu_doubles, [('header', 'stamp')], values, s.time,
+                lambda: self.sensors.imu_message(s))))
+        if odom_sample is not None:
+            o = odom_sample
+            x, y, yaw = o.pose
+            values = np.concatenate([
+                [x, y, math.sin(0.5 * yaw), math.cos(0.5 * yaw)],
+                np.asarray(o.pose_covariance, float).ravel(),
+                [o.twist[0], o.twist[1], o.twist[2]],
+                np.asarray(o.twist_covariance, float).ravel()])
+            out.append((self.sensors.WHEEL_ODOM, self._serialize(
+                self.sensors.WHEEL_ODOM, _wheel_odom_doubles, [('header', 'stamp')], values,
+                o.time, lambda: self.sensors.odometry_message(o))))
+        return out
+
+
+# ---------------------------------------------------------------------- template paths
+def _no_doubles(_msg):
+    return []
+
+
+def _odom_doubles(_msg):
+    return (_vec_paths(('pose', 'pose', 'position')) +
+            _vec_paths(('pose', 'pose', 'orientation'), _XYZW) +
+            _vec_paths(('twist', 'twist', 'linear')) + _vec_paths(('twist', 'twist', 'angular')))
+
+
+def _joint_doubles(msg):
+    n = len(msg.name)
+    return ([('position', i) for i in range(n)] + [('velocity', i) for i in range(n)]
+            + [('effort', i) for i in range(n)])
+
+
+def _wrench_doubles(_msg):
+    return _vec_paths(('wrench', 'force')) + _vec_paths(('wrench', 'torque'))
+
+
+def _float64_doubles(_msg):
+    return [('data',)]
+
+
+def _tf_doubles(msg):
+    paths = []
+    for k in range(len(msg.transforms)):
+        paths += _vec_paths(('transforms', k, 'transform', 'translation'))
+        paths += _vec_paths(('transforms', k, 'transform', 'rotation'), _XYZW)
+    return paths
+
+
+def _tf_stamps(n):
+    return [('transforms', k, 'header', 'stamp') for k in range(n)]
+
+
+def _imu_doubles(_msg):
+    return (_vec_paths(('linear_acceleration',)) +
+            [('linear_acceleration_covariance', i) for i in range(9)] +
+            _vec_paths(('angular_velocity',)) +
+            [('angular_velocity_covariance', i) for i in range(9)])
+
+
+def _wheel_odom_doubles(_msg):
+    return ([('pose', 'pose', 'position', 'x'), ('pose', 'pose', 'position', 'y'),
+             ('pose', 'pose', 'orientation', 'z'), ('pose', 'pose', 'orientation', 'w')] +
+            [('pose', 'covariance', i) for i in range(36)] +
+            [('twist', 'twist', 'linear', 'x'), ('twist', 'twist', 'linear', 'y'),
+             ('twist', 'twist', 'angular', 'z')] +
+            [('twist', 'covariance', i) for i in range(36)])
