@@ -12,9 +12,12 @@ forward by a cmd_vel publisher at 10 Hz:
    seconds per wall second, from /clock).
 
 Reference measured in the same run: the bare engine (Simulator.step in this
-process, same rover/soil/terrain/dt) stepping for a few seconds; the node's
-max_rtf is quoted as a ratio to it (the node's overhead: ROS publishing,
-pacing, commands).
+process, same rover/soil/terrain/dt, one step(n) per publish period as the
+node calls it) stepping for a few seconds, before and after step 1; the
+node's max_rtf is quoted as a ratio to it, and the node's overhead at real-time
+factor 1 (ROS publishing, pacing, commands, executor) is printed as the node's
+CPU minus the bare engine's CPU time for the same simulated time, so the node's
+part can be judged apart from the engine's speed.
 
 Needs local-only DDS in the environment (``make bench`` sets it).  The last
 line is exactly ``node cpu_percent_at_rtf1=<x> max_rtf=<y>``.  If the
@@ -33,19 +36,30 @@ from pathlib import Path
 MIN_RTF = 0.9
 
 
-def _engine_rtf(seconds: float) -> float:
+def _engine(seconds: float) -> tuple:
+    """The bare engine here: (real-time factor, CPU seconds per simulated second).
+
+    Stepped as the node steps it at its defaults: one ``step(n)`` per publish
+    period (n = 4 at 200 Hz physics, 50 Hz publishing), no snapshot, no ROS.
+    The CPU figure is this thread's CPU time (``time.thread_time``), so another
+    process using the core meanwhile does not count; the real-time factor is
+    wall time and does."""
     from terrasim_ros.core.engine import DEFAULT_DT, Simulator
     from terrasim_ros.core.rover import load_rover
     from terrasim_ros.core.soil import load_soil
     from terrasim_ros.core.terrain import terrain_from_spec
     sim = Simulator(load_rover('el_dorado_ii'), load_soil('toyoura_flat'),
                     terrain_from_spec('random:0'), dt=DEFAULT_DT)
+    n = max(1, int(round(1.0 / DEFAULT_DT / 50.0)))
     sim.set_body_twist(0.2, 0.0)
     sim.step(50)
-    t0, s0 = time.perf_counter(), sim.time
+    t0, c0, s0 = time.perf_counter(), time.thread_time(), sim.time
     while time.perf_counter() - t0 < seconds:
-        sim.step(50)
-    return (sim.time - s0) / (time.perf_counter() - t0)
+        sim.step(n)
+    dsim = sim.time - s0
+    if not dsim > 0:
+        raise RuntimeError('bench/node.py: the bare engine did not advance')
+    return dsim / (time.perf_counter() - t0), (time.thread_time() - c0) / dsim
 
 
 def main(argv=None) -> int:
@@ -58,8 +72,10 @@ def main(argv=None) -> int:
 
     from terrasim_ros.node_harness import NodeProcess, Probe, wait_ready
 
-    engine_rtf = _engine_rtf(min(5.0, args.seconds / 4))
-    print(f'engine alone (reference): real-time factor {engine_rtf:.3f}', flush=True)
+    engine_seconds = min(5.0, args.seconds / 4)
+    engine_rtf, engine_cpu = _engine(engine_seconds)
+    print(f'engine alone (reference): real-time factor {engine_rtf:.3f}, '
+          f'{100.0 * engine_cpu:.1f} % of one core per unit real-time factor', flush=True)
 
     proc = NodeProcess({'rover': 'el_dorado_ii'}, log=Path(os.environ.get('TMPDIR', '/tmp')) / 'terrasim_bench_node.log').start()
     probe = Probe('terrasim_bench_probe')
@@ -86,6 +102,14 @@ def main(argv=None) -> int:
         cpu1, rtf1 = measure(args.seconds)
         print(f'node at real_time_factor 1: cpu {cpu1:.1f} % of one core, achieved '
               f'real-time factor {rtf1:.3f}', flush=True)
+        # the node's own part, independent of the engine's speed: its CPU minus what the
+        # bare engine takes for the same simulated time (engine measured before and after)
+        engine_cpu_after = _engine(engine_seconds)[1]
+        engine_pct = 100.0 * rtf1 * 0.5 * (engine_cpu + engine_cpu_after)
+        print(f'node overhead at real_time_factor 1: {cpu1 - engine_pct:.1f} % of one core '
+              f'(node {cpu1:.1f} % - bare engine {engine_pct:.1f} % for the same simulated '
+              f'time; engine before/after {100.0 * rtf1 * engine_cpu:.1f}/'
+              f'{100.0 * rtf1 * engine_cpu_after:.1f} %)', flush=True)
         if rtf1 < MIN_RTF:
             # a stopped simulation (SimulationError) or a node that cannot keep up:
             # its CPU figure would describe something else than a running simulation

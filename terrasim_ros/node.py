@@ -4,8 +4,10 @@ A thin rclpy shell around :class:`terrasim_ros.core.engine.Simulator`:
 
 - a dedicated **physics thread** steps the engine at ``physics_rate`` (Hz),
   paced on the steady clock to ``real_time_factor`` (0 = as fast as possible),
-  applies commands at step boundaries and publishes every
-  ``physics_rate / publish_rate`` steps, stamped with simulation time;
+  in one ``Simulator.step(n)`` call per publish period of
+  ``n = physics_rate / publish_rate`` steps; it applies the newest command at
+  the start of each period and publishes after it, stamped with simulation
+  time (serialized once, :mod:`terrasim_ros.node_serialized`);
 - subscriptions and services run in a ``MultiThreadedExecutor`` (commands in
   one mutually exclusive callback group, services in a reentrant one), so the
   node answers while the physics runs, and slow work (reading a DEM, building
@@ -171,6 +173,10 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
         self._sensors = SensorSuite(model, imu=bool(p('imu')), wheel_odom=bool(p('wheel_odom')),
                                     gravity=GRAVITY, odom_frame=p('odom_frame'),
                                     base_frame=p('base_frame'))
+        from terrasim_ros.node_serialized import StateSerializer
+        self._serializer = StateSerializer(
+            odom_frame=self._odom_frame, base_frame=self._base_frame,
+            link_tree=self._link_tree, sensors=self._sensors, log=self._log)
         self._create_publishers()
         self._create_subscriptions(bool(p('cmd_vel_stamped')))
         self._create_services()
@@ -412,10 +418,7 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
         if self._time_offset:
             snap = dataclasses.replace(snap, time=self._time_offset + float(snap.time))
         t = float(snap.time)
-        out = self._rm.snapshot_messages(snap, odom_frame=self._odom_frame,
-                                         base_frame=self._base_frame,
-                                         link_tree=self._link_tree)
-        out += self._sensors.messages(snap)
+        out = self._serializer.messages(snap)      # (topic, CDR bytes) (node_serialized.py)
         pubs = self._pubs
         for topic, msg in out:
             pubs[topic].publish(msg)
@@ -491,13 +494,15 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
                 n = self._steps_per_publish
                 t0 = time.perf_counter()
                 try:
-                    for _ in range(n):
-                        self._apply_commands()
-                        if self._fault.inject:       # test hook (node_faults.py)
-                            self._fault.inject = False
-                            raise SimulationError(self._sim.steps + 1, self._sim.time,
-                                                  INJECTED_CAUSE)
-                        self._sim.step(1)
+                    # One publish period in one engine call: the newest command (and a
+                    # cmd_vel timeout) applies at its first step; a command arriving
+                    # while the period is computed applies from the next period.
+                    self._apply_commands()
+                    if self._fault.inject:       # test hook (node_faults.py)
+                        self._fault.inject = False
+                        raise SimulationError(self._sim.steps + 1, self._sim.time,
+                                              INJECTED_CAUSE)
+                    self._sim.step(n)
                     self._sim_time = self._time_offset + float(self._sim.time)
                 except Exception as exc:  # noqa: BLE001 - SimulationError or a bad step
                     self._sim_time = self._time_offset + float(self._sim.time)

@@ -160,7 +160,8 @@ class Recorder:
         self.write(topic, msg, t)
 
     def write(self, topic: str, msg, t: float) -> None:
-        """Write ``msg`` on ``topic`` at simulation time ``t`` (s); never raises."""
+        """Write ``msg`` (a ROS message, or its CDR ``bytes``) on ``topic`` at simulation time
+        ``t`` (s); never raises."""
         if self._bag is None:
             return
         with self._lock:
@@ -168,7 +169,10 @@ class Recorder:
             if bag is None:
                 return
             try:
-                bag.write_message(topic, msg, _ns(t))
+                if isinstance(msg, bytes):
+                    bag.write(topic, msg, _ns(t))
+                else:
+                    bag.write_message(topic, msg, _ns(t))
             except Exception as exc:  # noqa: BLE001 - contained: the recording stops
                 self._fault(bag, exc, t)
 

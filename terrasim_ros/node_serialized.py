@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import Any, Callable, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
@@ -185,15 +185,56 @@ def _stamp_parts(time_s: float) -> tuple:
     return divmod(rm.to_nanoseconds(time_s), 1_000_000_000)
 
 
-class _Topic:
-    """One state topic: its reference builder, its template paths, built lazily and checked."""
+class _TemplateSet:
+    """Several templates in one buffer: one fancy assignment fills them all.
 
-    def __init__(self, name: str, doubles: Callable[[Any], list], stamps: Sequence[tuple]):
-        self.name = name
-        self.doubles = doubles        # reference message -> list of double paths
-        self.stamps = tuple(stamps)
-        self.template: Optional[CdrTemplate] = None
-        self.broken = False
+    ``templates``: list of (topic, CdrTemplate).  :meth:`fill` takes the
+    concatenation of every template's values, in order, and one stamp.
+    """
+
+    def __init__(self, templates):
+        self.topics = [topic for topic, _ in templates]
+        self.msg_types = [tpl.msg_type for _, tpl in templates]
+        sizes = [len(tpl._buf) for _, tpl in templates]
+        starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
+        self._slices = list(zip(starts[:-1], starts[1:]))
+        self._buf = bytearray(b''.join(bytes(tpl._buf) for _, tpl in templates))
+        self._u8 = np.frombuffer(self._buf, dtype=np.uint8)
+        self._view = memoryview(self._buf)
+        self._double_idx = np.concatenate(
+            [tpl._double_idx + a for (a, _), (_, tpl) in zip(self._slices, templates)], axis=0)
+        self._stamp_idx = np.concatenate(
+            [tpl._stamp_idx + a for (a, _), (_, tpl) in zip(self._slices, templates)], axis=0)
+        self.size = self._double_idx.shape[0]
+
+    def fill(self, values: np.ndarray, sec: int, nanosec: int) -> list:
+        """``[(topic, bytes)]`` of every template filled with ``values`` (size,) and the stamp."""
+        u8 = self._u8
+        u8[self._double_idx] = np.ascontiguousarray(values, dtype='<f8').view(
+            np.uint8).reshape(self.size, 8)
+        if self._stamp_idx.shape[0]:
+            u8[self._stamp_idx] = np.frombuffer(struct.pack('<iI', sec, nanosec),
+                                                dtype=np.uint8)
+        view = self._view
+        return [(topic, bytes(view[a:b])) for topic, (a, b) in zip(self.topics, self._slices)]
+
+
+def _paths_for(msg):
+    """(double paths, stamp paths) of a state topic's message, by its type."""
+    name = type(msg).__name__
+    if name == 'Clock':
+        return [], [('clock',)]
+    if name == 'Odometry':
+        return _odom_doubles(msg), [('header', 'stamp')]
+    if name == 'JointState':
+        return _joint_doubles(msg), [('header', 'stamp')]
+    if name == 'WrenchStamped':
+        return _wrench_doubles(msg), [('header', 'stamp')]
+    if name == 'Float64':
+        return [('data',)], []
+    if name == 'TFMessage':
+        return _tf_doubles(msg), _tf_stamps(len(msg.transforms))
+    raise TemplateError(f'no template for {name}')
 
 
 class StateSerializer:
@@ -202,8 +243,8 @@ class StateSerializer:
     ``odom_frame``, ``base_frame``, ``link_tree`` (or None) and
     ``include_tf`` as for :func:`terrasim_ros.ros_messages.snapshot_messages`;
     ``sensors``: the node's :class:`~terrasim_ros.sensor_messages.SensorSuite`
-    (or None); ``log``: callable giving a logger (for the one warning of a
-    topic that falls back to the reference builder).
+    (or None); ``log``: callable giving a logger (for the one warning when a
+    topic falls back to the reference builders).
     """
 
     def __init__(self, *, odom_frame: str, base_frame: str, link_tree=None,
@@ -214,38 +255,19 @@ class StateSerializer:
         self.include_tf = rm.TF_AVAILABLE if include_tf is None else bool(include_tf)
         self.sensors = sensors
         self._log = log
-        self._topics: dict = {}
-        self._wheels: Optional[tuple] = None
+        self._state = None            # _TemplateSet of the state topics, once built
+        self._state_broken = False
+        self._layout = None           # (wheel names, joint count) the templates are for
+        self._sensor_templates: dict = {}
 
-    # ------------------------------------------------------------------ templates
     def _warn(self, text):
         if self._log is not None:
             self._log().warning(text)
 
-    def _serialize(self, name, doubles, stamps, values, time_s, reference: Callable):
-        """Bytes of topic ``name`` (template filled with ``values`` at ``time_s``), or the
-        reference message itself when the topic has no usable template."""
-        topic = self._topics.get(name)
-        if topic is None:
-            topic = self._topics[name] = _Topic(name, doubles, stamps)
-        if topic.broken:
-            return reference()
-        sec, nsec = _stamp_parts(time_s)
-        if topic.template is None:
-            ref = reference()
-            try:
-                template = CdrTemplate(ref, topic.doubles(ref), topic.stamps)
-                data = template.fill(values, sec, nsec)
-                # (compared as messages: CDR alignment padding is not initialised by rclpy)
-                if deserialize_message(data, type(ref)) != ref:
-                    raise TemplateError('filled template differs from the reference message')
-            except (TemplateError, ValueError, TypeError, AttributeError, IndexError) as exc:
-                topic.broken = True
-                self._warn(f'{name}: published through message objects (slower): {exc}')
-                return ref
-            topic.template = template
-            return data
-        return topic.template.fill(values, sec, nsec)
+    def _reference(self, snapshot):
+        return rm.snapshot_messages(snapshot, odom_frame=self.odom_frame,
+                                    base_frame=self.base_frame, include_tf=self.include_tf,
+                                    link_tree=self.link_tree)
 
     # ------------------------------------------------------------------ per tick
     def messages(self, snapshot) -> list:
@@ -254,110 +276,134 @@ class StateSerializer:
 
         Raises :class:`~terrasim_ros.ros_messages.SnapshotError` on a malformed
         or non-finite Snapshot (from the reference builders)."""
-        try:
-            out = self._state_messages(snapshot)
-        except rm.SnapshotError:
-            raise
-        except (ValueError, TypeError, IndexError, AttributeError):
-            # shapes or types this fast path does not expect: the reference
-            # builders give the same messages or the proper SnapshotError
-            out = rm.snapshot_messages(snapshot, odom_frame=self.odom_frame,
-                                       base_frame=self.base_frame,
-                                       include_tf=self.include_tf, link_tree=self.link_tree)
+        values = None if self._state_broken else self._state_values(snapshot)
+        if values is None:
+            out = self._reference(snapshot)        # or the SnapshotError naming the field
+        else:
+            values, t = values
+            sec, nsec = _stamp_parts(t)
+            if self._state is None:
+                out = self._build_state(snapshot, values, sec, nsec)
+            else:
+                out = self._state.fill(values, sec, nsec)
         if self.sensors is not None:
             out += self._sensor_messages(snapshot)
         return out
 
-    def _reference(self, snapshot):
-        return rm.snapshot_messages(snapshot, odom_frame=self.odom_frame,
-                                    base_frame=self.base_frame, include_tf=self.include_tf,
-                                    link_tree=self.link_tree)
+    def _build_state(self, snapshot, values, sec, nsec) -> list:
+        ref = self._reference(snapshot)
+        try:
+            templates = []
+            for topic, msg in ref:
+                doubles, stamps = _paths_for(msg)
+                templates.append((topic, CdrTemplate(msg, doubles, stamps)))
+            state = _TemplateSet(templates)
+            if state.size != values.size:
+                raise TemplateError(f'{state.size} fields, {values.size} values')
+            out = state.fill(values, sec, nsec)
+            # (compared as messages: CDR alignment padding is not initialised by rclpy)
+            for (topic, data), (_, msg) in zip(out, ref):
+                if deserialize_message(data, type(msg)) != msg:
+                    raise TemplateError(f'{topic}: the filled template differs from the '
+                                        f'reference message')
+        except (TemplateError, ValueError, TypeError, AttributeError, IndexError) as exc:
+            self._state_broken = True
+            self._warn(f'state topics published through message objects (slower): {exc}')
+            return ref
+        self._state = state
+        return out
 
-    def _state_messages(self, snapshot) -> list:
-        t = float(snapshot.time)
-        p = np.asarray(snapshot.base_position, dtype=float)
-        q = np.asarray(snapshot.base_quaternion, dtype=float)
-        v = np.asarray(snapshot.base_linear_velocity, dtype=float)
-        w = np.asarray(snapshot.base_angular_velocity, dtype=float)
-        jp = np.asarray(snapshot.joint_positions, dtype=float)
-        jv = np.asarray(snapshot.joint_velocities, dtype=float)
-        je = np.asarray(snapshot.joint_efforts, dtype=float)
-        wrenches = np.asarray(snapshot.wheel_wrenches, dtype=float)
-        slip = np.asarray(snapshot.slip, dtype=float)
-        skid = np.asarray(snapshot.skid, dtype=float)
-        sink = np.asarray(snapshot.sinkage, dtype=float)
-        wheels = tuple(snapshot.wheel_names)
-        nw, nj = len(wheels), len(snapshot.joint_names)
+    def _state_values(self, snapshot):
+        """``(values, time)`` of every state topic in template order, or None when the
+        Snapshot is not what the templates are for (shape, non-finite: the reference
+        builders take it, and raise)."""
+        try:
+            t = float(snapshot.time)
+            p = np.asarray(snapshot.base_position, dtype=float)
+            q = np.asarray(snapshot.base_quaternion, dtype=float)
+            v = np.asarray(snapshot.base_linear_velocity, dtype=float)
+            w = np.asarray(snapshot.base_angular_velocity, dtype=float)
+            jp = np.asarray(snapshot.joint_positions, dtype=float)
+            jv = np.asarray(snapshot.joint_velocities, dtype=float)
+            je = np.asarray(snapshot.joint_efforts, dtype=float)
+            wrenches = np.asarray(snapshot.wheel_wrenches, dtype=float)
+            slip = np.asarray(snapshot.slip, dtype=float)
+            skid = np.asarray(snapshot.skid, dtype=float)
+            sink = np.asarray(snapshot.sinkage, dtype=float)
+            layout = (tuple(snapshot.wheel_names), tuple(snapshot.joint_names))
+            nw, nj = len(layout[0]), len(layout[1])
+            if self.include_tf:
+                points = np.asarray(snapshot.contact_points, dtype=float)
+                frames = np.asarray(snapshot.contact_frames, dtype=float)
+        except (AttributeError, TypeError, ValueError):
+            return None
         if (p.shape != (3,) or q.shape != (4,) or v.shape != (3,) or w.shape != (3,)
                 or jp.shape != (nj,) or jv.shape != (nj,) or je.shape != (nj,)
                 or wrenches.shape != (nw, 6) or slip.shape != (nw,) or skid.shape != (nw,)
                 or sink.shape != (nw,)):
-            return self._reference(snapshot)
+            return None
         raw = [p, q, v, w, jp, jv, je, wrenches.ravel(), slip, skid, sink]
         if self.include_tf:
-            points = np.asarray(snapshot.contact_points, dtype=float)
-            frames = np.asarray(snapshot.contact_frames, dtype=float)
             if points.shape != (nw, 3) or frames.shape != (nw, 3, 3):
-                return self._reference(snapshot)
+                return None
             raw += [points.ravel(), frames.ravel()]
         if not (math.isfinite(t) and t >= 0.0 and np.isfinite(np.concatenate(raw)).all()):
-            return self._reference(snapshot)        # raises the SnapshotError naming the field
-        if self._wheels is None:
-            self._wheels = wheels
-        elif wheels != self._wheels:
-            return self._reference(snapshot)
-        reference: list = []
-
-        def ref(k):
-            def build():
-                if not reference:
-                    reference.extend(self._reference(snapshot))
-                return reference[k][1]
-            return build
-
-        # odometry: the same operations as ros_messages.odometry_message / base_twist_in_base_frame
+            return None
+        if self._layout is None:
+            self._layout = layout
+        elif layout != self._layout:
+            return None
+        # the same operations as ros_messages.odometry_message / base_twist_in_base_frame
         qn = q / np.linalg.norm(q)
         rot = quat_to_matrix(qn)
-        odom = np.concatenate([p, qn, rot.T @ v, rot.T @ w])
-        out = [(rm.CLOCK, self._serialize(rm.CLOCK, _no_doubles, [('clock',)], (), t, ref(0))),
-               (rm.ODOM, self._serialize(rm.ODOM, _odom_doubles, [('header', 'stamp')], odom, t,
-                                         ref(1))),
-               (rm.JOINT_STATES, self._serialize(
-                   rm.JOINT_STATES, _joint_doubles, [('header', 'stamp')],
-                   np.concatenate([jp, jv, je]), t, ref(2)))]
-        k = 3
-        for i, wheel in enumerate(wheels):
-            base = f'wheels/{wheel}/'
-            out.append((base + 'wrench', self._serialize(
-                base + 'wrench', _wrench_doubles, [('header', 'stamp')], wrenches[i], t,
-                ref(k))))
-            for j, (leaf, arr) in enumerate((('slip', slip), ('skid_angle', skid),
-                                             ('sinkage', sink))):
-                out.append((base + leaf, self._serialize(
-                    base + leaf, _float64_doubles, (), arr[i:i + 1], t, ref(k + 1 + j))))
-            k += 4
+        parts = [p, qn, rot.T @ v, rot.T @ w, jp, jv, je,
+                 np.concatenate([wrenches, slip[:, None], skid[:, None], sink[:, None]],
+                                axis=1).ravel()]
         if self.include_tf:
-            out.append((rm.TF, self._serialize(
-                rm.TF, _tf_doubles, _tf_stamps(len(wheels) + 1 + self._n_links()),
-                self._tf_values(p, qn, points, frames, jp), t, ref(k))))
-        return out
+            tf = self._tf_values(p, qn, points, frames, jp)
+            if tf is None:
+                return None
+            parts.append(tf)
+        return np.concatenate(parts), t
 
-    def _n_links(self) -> int:
-        return 0 if self.link_tree is None else len(self.link_tree.children)
-
-    def _tf_values(self, p, qn, points, frames, jp) -> np.ndarray:
-        """(n_transforms * 7,) translation xyz + rotation xyzw of every /tf transform, in order."""
+    def _tf_values(self, p, qn, points, frames, jp):
+        """(n_transforms * 7,) translation xyz + rotation xyzw of every /tf transform, in order
+        (None when the joint positions do not fit the link tree)."""
         rows = [np.concatenate([p, qn])[None, :],
                 np.concatenate([points, matrices_to_quats(frames)], axis=1)]
-        if self.link_tree is not None and self._n_links():
+        tree = self.link_tree
+        if tree is not None and len(tree.children):
             from terrasim_ros.core.link_frames import movable_transforms
             try:
-                rot, xyz = movable_transforms(self.link_tree, jp)
-            except ValueError as exc:
-                raise rm.SnapshotError(f'snapshot.joint_positions: {exc}') from None
+                rot, xyz = movable_transforms(tree, jp)
+            except ValueError:
+                return None
             rows.append(np.concatenate([np.asarray(xyz, float),
                                         matrices_to_quats(np.asarray(rot, float))], axis=1))
         return np.concatenate(rows, axis=0).ravel()
+
+    # ------------------------------------------------------------------ sensors
+    def _sensor_message(self, topic, doubles, values, time_s, reference):
+        """Bytes of sensor ``topic`` (its template, built and checked on first use), or the
+        reference message when the topic cannot be templated."""
+        tpl = self._sensor_templates.get(topic)
+        if tpl is False:
+            return reference()
+        sec, nsec = _stamp_parts(time_s)
+        if tpl is None:
+            ref = reference()
+            try:
+                tpl = CdrTemplate(ref, doubles(ref), [('header', 'stamp')])
+                data = tpl.fill(values, sec, nsec)
+                if deserialize_message(data, type(ref)) != ref:
+                    raise TemplateError('the filled template differs from the reference message')
+            except (TemplateError, ValueError, TypeError, AttributeError, IndexError) as exc:
+                self._sensor_templates[topic] = False
+                self._warn(f'{topic}: published through message objects (slower): {exc}')
+                return ref
+            self._sensor_templates[topic] = tpl
+            return data
+        return tpl.fill(values, sec, nsec)
 
     def _sensor_messages(self, snapshot) -> list:
         imu_sample, odom_sample = self.sensors.samples(snapshot)
@@ -369,8 +415,8 @@ class StateSerializer:
                 np.asarray(s.linear_acceleration_covariance, float).ravel(),
                 np.asarray(s.angular_velocity, float).ravel(),
                 np.asarray(s.angular_velocity_covariance, float).ravel()])
-            out.append((self.sensors.IMU, self._serialize(
-                self.sensors.IMU, _imu_doubles, [('header', 'stamp')], values, s.time,
+            out.append((self.sensors.IMU, self._sensor_message(
+                self.sensors.IMU, _imu_doubles, values, s.time,
                 lambda: self.sensors.imu_message(s))))
         if odom_sample is not None:
             o = odom_sample
@@ -380,17 +426,13 @@ class StateSerializer:
                 np.asarray(o.pose_covariance, float).ravel(),
                 [o.twist[0], o.twist[1], o.twist[2]],
                 np.asarray(o.twist_covariance, float).ravel()])
-            out.append((self.sensors.WHEEL_ODOM, self._serialize(
-                self.sensors.WHEEL_ODOM, _wheel_odom_doubles, [('header', 'stamp')], values,
-                o.time, lambda: self.sensors.odometry_message(o))))
+            out.append((self.sensors.WHEEL_ODOM, self._sensor_message(
+                self.sensors.WHEEL_ODOM, _wheel_odom_doubles, values, o.time,
+                lambda: self.sensors.odometry_message(o))))
         return out
 
 
 # ---------------------------------------------------------------------- template paths
-def _no_doubles(_msg):
-    return []
-
-
 def _odom_doubles(_msg):
     return (_vec_paths(('pose', 'pose', 'position')) +
             _vec_paths(('pose', 'pose', 'orientation'), _XYZW) +
@@ -405,10 +447,6 @@ def _joint_doubles(msg):
 
 def _wrench_doubles(_msg):
     return _vec_paths(('wrench', 'force')) + _vec_paths(('wrench', 'torque'))
-
-
-def _float64_doubles(_msg):
-    return [('data',)]
 
 
 def _tf_doubles(msg):
