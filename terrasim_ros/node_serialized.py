@@ -369,8 +369,6 @@ class StateSerializer:
     def _tf_values(self, p, qn, points, frames, jp):
         """(n_transforms * 7,) translation xyz + rotation xyzw of every /tf transform, in order
         (None when the joint positions do not fit the link tree)."""
-        rows = [np.concatenate([p, qn])[None, :],
-                np.concatenate([points, matrices_to_quats(frames)], axis=1)]
         tree = self.link_tree
         if tree is not None and len(tree.children):
             from terrasim_ros.core.link_frames import movable_transforms
@@ -378,9 +376,13 @@ class StateSerializer:
                 rot, xyz = movable_transforms(tree, jp)
             except ValueError:
                 return None
-            rows.append(np.concatenate([np.asarray(xyz, float),
-                                        matrices_to_quats(np.asarray(rot, float))], axis=1))
-        return np.concatenate(rows, axis=0).ravel()
+            points = np.concatenate([points, xyz], axis=0)
+            frames = np.concatenate([frames, rot], axis=0)
+        out = np.empty((1 + points.shape[0], 7))
+        out[0, :3], out[0, 3:] = p, qn
+        out[1:, :3] = points
+        out[1:, 3:] = matrices_to_quats(frames)      # one call for contacts and links
+        return out.ravel()
 
     # ------------------------------------------------------------------ sensors
     def _sensor_message(self, topic, doubles, values, time_s, reference):
