@@ -17,11 +17,13 @@ fixed), only their numbers and stamps do.  So:
 - :class:`StateSerializer` computes, per Snapshot, the values of every state
   topic (``/clock``, ``odom``, ``joint_states``, the per-wheel topics,
   ``/tf``, ``imu``, ``wheel_odom``) vectorised, with the same numpy
-  operations the reference builders use (so the numbers are bit-identical),
-  and checks, the first time each topic is built, that the filled template
-  deserializes to exactly the reference message for that same input.  If that check fails (a message layout
-  this module does not understand) it says so once and that topic goes on
-  through the reference builder.
+  operations the reference builders use (so the numbers are bit-identical).
+  The state topics share one buffer (:class:`_TemplateSet`: one assignment
+  fills all ~20).  The first time, it checks that every filled template
+  deserializes to exactly the reference message for that same input; if a
+  check fails (a layout this module does not understand) it says so once and
+  the state topics (or that sensor topic) go on through the reference
+  builders.
 
 A non-finite or malformed Snapshot takes the reference path, which raises
 the same :class:`~terrasim_ros.ros_messages.SnapshotError` as before.

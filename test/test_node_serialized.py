@@ -82,9 +82,10 @@ def _messages(pairs):
     return out
 
 
-@pytest.mark.parametrize('link_tf', [True, False])
-def test_state_serializer_gives_the_reference_bytes_on_a_drive(link_tf):
-    model = load_rover('el_dorado_ii')
+@pytest.mark.parametrize('rover, link_tf', [('el_dorado_ii', True), ('el_dorado_ii', False),
+                                             ('rocker_bogie_6w', True)])
+def test_state_serializer_gives_the_reference_bytes_on_a_drive(rover, link_tf):
+    model = load_rover(rover)
     sim = Simulator(model, load_soil('toyoura_flat'), terrain_from_spec('random:0'))
     tree = link_tree(model) if link_tf and rm.TF_AVAILABLE else None
     log = _Log()
@@ -104,7 +105,8 @@ def test_state_serializer_gives_the_reference_bytes_on_a_drive(link_tf):
         got = fast.messages(snap)
         ref = rm.snapshot_messages(snap, link_tree=tree) + ref_sensors.messages(snap)
         assert [t for t, _ in got] == [t for t, _ in ref]
-        assert all(isinstance(m, bytes) for _, m in got), (log.lines, [t for t, m in got if not isinstance(m, bytes)])
+        slow = [t for t, m in got if not isinstance(m, bytes)]
+        assert not slow, (slow, log.lines)         # every topic through its template
         assert _messages(got) == _messages(ref), f'tick {tick}'
         seen.update(t for t, _ in got)
     assert {'imu', 'wheel_odom', rm.ODOM, rm.CLOCK} <= seen
