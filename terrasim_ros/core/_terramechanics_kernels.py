@@ -159,7 +159,8 @@ def forces_kernel(z, s_in, beta_in, r, b, h, rs, ri, sp, wmode, wbar, direction,
         else:
             load_term = (1.0 + c_M * delta) * fn * k1
         M_R = (rsi * rsi * C) * D * (bi * c + load_term) / denom
-        corr = 1.0 + c_P1 + c_P2 * s
+        # with sink_slip (engine mode) the driving-test fit sees max(s, 0) only
+        corr = 1.0 + c_P1 + c_P2 * (max(s, 0.0) if has_ss else s)
         if c_P3 != 0.0:
             corr = corr * (1.0 + c_P3 * delta)
         F_DP = (M_R * (A * A + B * B) * inv_A / (rsi * C) - B * inv_A * fn) * corr

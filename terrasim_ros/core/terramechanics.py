@@ -148,7 +148,13 @@ def wheel_soil_forces(*, sinkage, slip, skid, radius, width, lug_height, shearin
         sinkage_slip: the slip [-] (n,) whose magnitude sets the sinkage
             exponent ``N = n0 + n1 |s|`` (clipped to [-1, 1]); ``None`` = ``slip``.
             An engine passes a slip state that lags over wheel travel here
-            (slip-sinkage needs the wheel to travel, docs/engine.md).
+            (slip-sinkage needs the wheel to travel, docs/engine.md).  When
+            given, the drawbar-pull slip correction ``1 + c_P1 + c_P2 s`` also
+            uses the driving slip ``max(s, 0)``: the paper fitted it in
+            driving tests, and extrapolated to braking it falls to 0.005
+            (toyoura_slope) and 0.09 (toyoura_flat) at s = -1, so a wheel
+            skidding at s = -1 would carry almost none of its shear strength
+            (docs/engine.md, "Braking").  ``None``: Eq. 16 as printed.
 
     Returns a :class:`WheelSoilForces` (new arrays ``(n,)`` each call; treat as read-only).
     Raises :class:`TerramechanicsInputError` for non-finite or misshaped input
@@ -386,7 +392,11 @@ def _wheel_soil_forces_reference(*, sinkage, slip, skid, radius, width, lug_heig
     denom = np.maximum(1.0 + rsB * D_k1, 1e-6)
     load_term = F_N * k1 if soil.c_M == 0.0 else (1.0 + soil.c_M * delta) * F_N * k1
     M_R = (rs * rs * C) * D * (b * c + load_term) / denom
-    corr = 1.0 + soil.c_P1 + soil.c_P2 * s
+    # drawbar-pull slip correction (Eq. 16); with ``sinkage_slip`` given (an
+    # engine's slip states) the fit identified in driving tests sees the
+    # driving slip max(s, 0) only, as N does (docs/engine.md, "Braking")
+    s_c = s if sinkage_slip is None else np.maximum(s, 0.0)
+    corr = 1.0 + soil.c_P1 + soil.c_P2 * s_c
     if soil.c_P3 != 0.0:
         corr = corr * (1.0 + soil.c_P3 * delta)
     F_DP = (M_R * (A * A + B * B) * inv_A / (rs * C) - B * inv_A * F_N) * corr
