@@ -374,8 +374,15 @@ def commit_kernel(z, z_eff, fn_load, vc, U, v_new, released, speed, slip, skid, 
         # and 0 for a wheel at rest, where atan2(v_y, max(d v_x, 0)) of vanishing
         # speeds is rounding noise (+-pi/2)
         bi = math.atan2(d * vc[i, 1], max(d * vc[i, 0], eps))
-        skid_eff[i] = bi + (skid_eff[i] - bi) * k
+        # the skid relaxes in the contact frame (d beta, continuous when the
+        # travel sense d flips: a wheel sliding sideways with a spin that
+        # chatters about zero), stored in the frame of the transient sense:
+        # relaxing beta and d separately averaged both to ~0 there and took
+        # the side force away (docs/engine.md, "Sideways slides")
+        sg0 = -1.0 if dir_eff[i] < 0.0 else 1.0
+        bc = d * bi + (sg0 * skid_eff[i] - d * bi) * k
         dir_eff[i] = d + (dir_eff[i] - d) * k
+        skid_eff[i] = (-1.0 if dir_eff[i] < 0.0 else 1.0) * bc
         if split:
             # the pre-slip state also unwinds with the soil's shear displacement
             # (step.PRESLIP_UNWIND shear moduli of slip travel per e-fold)

@@ -184,9 +184,14 @@ def forces_kernel(z, s_in, beta_in, r, b, h, rs, ri, sp, wmode, wbar, direction,
         shear = (ri_ * bi) * (c * s0 + (sigma_m * tan_phi) * s1)
         side_neg = tm * (shear + (d1 * ri_ * ri_) * bull)
         scale = contact * direction[i] if has_dir else contact
+        # the side force takes the travel sense's sign only (terramechanics:
+        # a fractional direction blends the two mirror images)
+        scale_s = (contact * (-1.0 if direction[i] < 0.0 else 1.0)) if has_dir else contact
         if has_act:
-            scale = scale * min(max(activity[i], 0.0), 1.0)
-        F_S = math.copysign(side_neg, -beta) * scale + 0.0
+            act = min(max(activity[i], 0.0), 1.0)
+            scale = scale * act
+            scale_s = scale_s * act
+        F_S = math.copysign(side_neg, -beta) * scale_s + 0.0
         F_DP = F_DP * scale
         M_R = M_R * scale
         if not (math.isfinite(F_DP) and math.isfinite(F_S) and math.isfinite(M_R)

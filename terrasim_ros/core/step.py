@@ -246,7 +246,12 @@ def soil_forces(sim, z_eff, v_c, spin, w_bar):
     f = deep_sinkage(sim, f, z_eff, sz)
     ft = f
     if sim._split:
-        ft = _tm.wheel_soil_forces(sinkage=z_eff, slip=sim._slip_t[idx], skid=b_eff,
+        # the transient skid is stored in the frame of the transient travel
+        # sense (commit_kernel); where the pre-slip sense has the other sign,
+        # so has the skid in its travel frame
+        b_t = np.where((sim._dir_t < 0.0) != (sim._dir_eff < 0.0), -sim._skid_eff,
+                       sim._skid_eff)[idx]
+        ft = _tm.wheel_soil_forces(sinkage=z_eff, slip=sim._slip_t[idx], skid=b_t,
                                    soil=sim.soil, mean_normal_force=w_bar,
                                    direction=sim._dir_t[idx], gravity=sim._g,
                                    sinkage_slip=sz, **geom)

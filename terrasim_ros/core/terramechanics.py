@@ -140,7 +140,11 @@ def wheel_soil_forces(*, sinkage, slip, skid, radius, width, lug_height, shearin
             clipped to [-1, 1]; when ``W_bar <= 1e-12 N`` (no wheel loaded),
             ``delta = 0``: no division by zero, corrections switched off.
         direction: +1 / -1 travel sense per wheel (:func:`wheel_motion`);
-            ``None`` = all forward.
+            ``None`` = all forward.  A value in (-1, 1) (an engine's
+            continuous travel sense) blends the two mirror images of the
+            travel frame: F_DP and M_R scale with it; F_S and M_O, the same
+            in both images for the same contact-frame skid ``direction *
+            skid``, take only its sign.
         activity: low-speed factor in [0, 1] applied to F_DP, M_R, F_S, M_O
             (:func:`wheel_motion`); ``None`` = 1.  F_N is never scaled.
         gravity: g [m/s^2] for the bulldozing soil weight rho g.
@@ -421,9 +425,16 @@ def _wheel_soil_forces_reference(*, sinkage, slip, skid, radius, width, lug_heig
     side_neg = tm * (shear + (soil_d1(soil) * r * r) * bull)      # = -|F_S| (travel frame)
 
     scale = contact if direction is None else contact * direction
+    # a fractional travel sense blends the two mirror images (d = +1, -1) of
+    # the travel frame: F_DP and M_R change sign between them, the side force
+    # (same in both for the same contact-frame skid d beta) does not, so it
+    # takes the sign of the direction only
+    scale_s = contact if direction is None else contact * np.where(direction < 0.0, -1.0, 1.0)
     if activity is not None:
-        scale = scale * np.minimum(np.maximum(activity, 0.0), 1.0)
-    F_S = np.copysign(side_neg, -beta) * scale + 0.0   # opposes the lateral velocity; + 0.0: no -0
+        act = np.minimum(np.maximum(activity, 0.0), 1.0)
+        scale = scale * act
+        scale_s = scale_s * act
+    F_S = np.copysign(side_neg, -beta) * scale_s + 0.0   # opposes the lateral velocity; + 0.0: no -0
     F_DP = F_DP * scale
     M_R = M_R * scale
     M_O = F_S * r
