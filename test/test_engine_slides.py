@@ -73,6 +73,7 @@ def test_side_force_takes_the_sign_of_a_fractional_travel_sense():
     assert abs(ref.side[0]) > 50.0
 
 
+@pytest.mark.slow
 def test_reverse_climb_on_23_deg_toyoura_slides_without_running_away():
     """Stress seed 53 (rocker_bogie_6w, toyoura_flat, slope 23.5 deg): the
     reverse turn uphill digs the wheels in; the rover slid down, accelerated
@@ -84,6 +85,7 @@ def test_reverse_climb_on_23_deg_toyoura_slides_without_running_away():
     assert max(float(np.linalg.norm(s.base_linear_velocity)) for s in res) < 0.5
 
 
+@pytest.mark.slow
 def test_stopped_rover_on_24_deg_does_not_slide_away_sideways():
     """Stress seed 50 (rocker_bogie_6w, hit_lss1, across a 24.4 deg slope):
     after a raw stop the rover slid sideways at up to 2.4 m/s with single-step
