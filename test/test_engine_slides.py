@@ -95,3 +95,20 @@ def test_stopped_rover_on_24_deg_does_not_slide_away_sideways():
     assert not r.failed, r.failed
     assert r.dropouts == 0
     assert max(float(np.linalg.norm(s.base_linear_velocity)) for s in res) < 0.3
+
+
+def test_compiled_forces_match_the_reference_with_engine_states():
+    """forces_kernel and the numpy reference agree on the two engine-mode
+    branches (braking correction with sinkage_slip, fractional direction)."""
+    from terrasim_ros.core import terramechanics as tm
+    soil = load_soil('toyoura_flat')
+    n = 64
+    rng = np.random.default_rng(1)
+    kw = dict(sinkage=rng.uniform(0.001, 0.05, n), slip=rng.uniform(-1, 1, n),
+              skid=rng.uniform(-1.5, 1.5, n), soil=soil, mean_normal_force=300.0,
+              direction=rng.uniform(-1, 1, n), sinkage_slip=rng.uniform(0, 1, n),
+              **{k: np.full(n, v) for k, v in GEOM.items()})
+    fast = tm.wheel_soil_forces(**kw)
+    ref = tm._wheel_soil_forces_reference(**kw)
+    for name in ('normal', 'drawbar_pull', 'side', 'resistance_moment', 'overturning_moment'):
+        assert np.allclose(getattr(fast, name), getattr(ref, name), rtol=1e-12, atol=1e-9), name
