@@ -140,7 +140,11 @@ def wheel_soil_forces(*, sinkage, slip, skid, radius, width, lug_height, shearin
             clipped to [-1, 1]; when ``W_bar <= 1e-12 N`` (no wheel loaded),
             ``delta = 0``: no division by zero, corrections switched off.
         direction: +1 / -1 travel sense per wheel (:func:`wheel_motion`);
-            ``None`` = all forward.
+            ``None`` = all forward.  A value in (-1, 1) (an engine's
+            continuous travel sense) blends the two mirror images of the
+            travel frame: F_DP and M_R scale with it; F_S and M_O, the same
+            in both images for the same contact-frame skid ``direction *
+            skid``, take only its sign.
         activity: low-speed factor in [0, 1] applied to F_DP, M_R, F_S, M_O
             (:func:`wheel_motion`); ``None`` = 1.  F_N is never scaled.
         gravity: g [m/s^2] for the bulldozing soil weight rho g.
@@ -148,7 +152,13 @@ def wheel_soil_forces(*, sinkage, slip, skid, radius, width, lug_height, shearin
         sinkage_slip: the slip [-] (n,) whose magnitude sets the sinkage
             exponent ``N = n0 + n1 |s|`` (clipped to [-1, 1]); ``None`` = ``slip``.
             An engine passes a slip state that lags over wheel travel here
-            (slip-sinkage needs the wheel to travel, docs/engine.md).
+            (slip-sinkage needs the wheel to travel, docs/engine.md).  When
+            given, the drawbar-pull slip correction ``1 + c_P1 + c_P2 s`` also
+            uses the driving slip ``max(s, 0)``: the paper fitted it in
+            driving tests, and extrapolated to braking it falls to 0.005
+            (toyoura_slope) and 0.09 (toyoura_flat) at s = -1, so a wheel
+            skidding at s = -1 would carry almost none of its shear strength
+            (docs/engine.md, "Braking").  ``None``: Eq. 16 as printed.
 
     Returns a :class:`WheelSoilForces` (new arrays ``(n,)`` each call; treat as read-only).
     Raises :class:`TerramechanicsInputError` for non-finite or misshaped input
@@ -386,7 +396,11 @@ def _wheel_soil_forces_reference(*, sinkage, slip, skid, radius, width, lug_heig
     denom = np.maximum(1.0 + rsB * D_k1, 1e-6)
     load_term = F_N * k1 if soil.c_M == 0.0 else (1.0 + soil.c_M * delta) * F_N * k1
     M_R = (rs * rs * C) * D * (b * c + load_term) / denom
-    corr = 1.0 + soil.c_P1 + soil.c_P2 * s
+    # drawbar-pull slip correction (Eq. 16); with ``sinkage_slip`` given (an
+    # engine's slip states) the fit identified in driving tests sees the
+    # driving slip max(s, 0) only, as N does (docs/engine.md, "Braking")
+    s_c = s if sinkage_slip is None else np.maximum(s, 0.0)
+    corr = 1.0 + soil.c_P1 + soil.c_P2 * s_c
     if soil.c_P3 != 0.0:
         corr = corr * (1.0 + soil.c_P3 * delta)
     F_DP = (M_R * (A * A + B * B) * inv_A / (rs * C) - B * inv_A * F_N) * corr
@@ -411,9 +425,16 @@ def _wheel_soil_forces_reference(*, sinkage, slip, skid, radius, width, lug_heig
     side_neg = tm * (shear + (soil_d1(soil) * r * r) * bull)      # = -|F_S| (travel frame)
 
     scale = contact if direction is None else contact * direction
+    # a fractional travel sense blends the two mirror images (d = +1, -1) of
+    # the travel frame: F_DP and M_R change sign between them, the side force
+    # (same in both for the same contact-frame skid d beta) does not, so it
+    # takes the sign of the direction only
+    scale_s = contact if direction is None else contact * np.where(direction < 0.0, -1.0, 1.0)
     if activity is not None:
-        scale = scale * np.minimum(np.maximum(activity, 0.0), 1.0)
-    F_S = np.copysign(side_neg, -beta) * scale + 0.0   # opposes the lateral velocity; + 0.0: no -0
+        act = np.minimum(np.maximum(activity, 0.0), 1.0)
+        scale = scale * act
+        scale_s = scale_s * act
+    F_S = np.copysign(side_neg, -beta) * scale_s + 0.0   # opposes the lateral velocity; + 0.0: no -0
     F_DP = F_DP * scale
     M_R = M_R * scale
     M_O = F_S * r
