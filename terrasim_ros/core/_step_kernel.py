@@ -241,6 +241,9 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
             k = i % nw
             s2[i] = slip_t[k]
             d2[i] = dir_t[k]
+            # the transient skid is stored in the frame of the transient travel
+            # sense: a pre-slip sense of the other sign has it mirrored
+            b2[i] = -skid_eff[k] if (dir_t[k] < 0.0) != (dir_eff[k] < 0.0) else skid_eff[k]
         ft = np.empty((9, 2 * nw))
         cl2 = np.empty(2 * nw, dtype=np.bool_)
         if _forces(z2, s2, b2, d2, ss2, g2, sp, w_bar, kc, TM, ft, cl2, True):
