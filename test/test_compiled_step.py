@@ -133,11 +133,11 @@ def test_set_soil_switches_the_forces_and_keeps_the_state():
 
 
 def test_steps_the_kernel_hands_back_are_retried_by_the_reference_path():
-    """A random teleop drive (stress seed 25: rocker, flat Toyoura, raw steps) whose
-    wheels overshoot twice at the full step: the compiled path leaves those steps to
-    the reference path's substep retries and the drive matches the reference."""
+    """A random teleop drive (stress seed 12: rocker, Toyoura slope sand, 6 deg) whose
+    wheels overshoot at the full step: the compiled path leaves those steps to the
+    reference path's substep retries and the drive matches the reference."""
     from terrasim_ros.stress import random_drive
-    drive = random_drive(25, duration=10.0)
+    drive = random_drive(12, duration=10.0)
     out = {}
     for compiled in (True, False):
         sim = Simulator(drive.rover, drive.soil, drive.terrain, compiled=compiled)
