@@ -167,7 +167,7 @@ def assert_same_rows(rows, reference):
     assert len({r['run_key'] for r in rows}) == N_RUNS
     got, want = tbl.comparable_rows(rows), tbl.comparable_rows(reference)
     for g, w in zip(got, want):
-        assert g == w, (g['run_index'], {k: (g.get(k), w.get(k)) for k in set(g) | set(w)
+        assert g == w, (g['run_index'], g.get('error'), w.get('error'), {k: (g.get(k), w.get(k)) for k in set(g) | set(w)
                                          if g.get(k) != w.get(k)})
 
 
