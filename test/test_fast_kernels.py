@@ -322,19 +322,24 @@ def test_jit_without_a_cache_location_still_compiles():
 
 @pytest.mark.parametrize('soil_name', ['toyoura_flat', 'toyoura_slope'])
 def test_sinkage_slip_sets_the_exponent_only(soil_name):
-    """``sinkage_slip`` replaces |s| in N = n0 + n1 |s| and nothing else: equal to
-    ``slip`` it changes nothing (bit for bit); with N fixed by it, the result
-    equals the reference's, the pure-Python kernel's, and the reference
-    evaluated with a soil whose n0 is n0 + n1 |sinkage_slip| and n1 = 0."""
+    """``sinkage_slip`` (the engine's mode) replaces |s| in N = n0 + n1 |s| and,
+    braking (s < 0), the slip of the drawbar-pull correction 1 + c_P1 + c_P2 s by
+    max(s, 0) = 0 (docs/engine.md, "Braking"), and nothing else: equal to ``slip``
+    it changes nothing at s >= 0 (bit for bit); the result equals the
+    reference's and the pure-Python kernel's, and the reference evaluated with a
+    soil whose n0 is n0 + n1 |sinkage_slip|, n1 = 0 (and c_P2 = 0 where s < 0)."""
     import dataclasses
     soil = load_soil(soil_name)
     rng = np.random.default_rng(11)
     kw = _force_inputs(rng, 24)
     ss = rng.uniform(-1.0, 1.0, 24)
+    slip = np.clip(np.array(kw['slip'], dtype=float), -1.0, 1.0)
+    drive = slip >= 0.0
+    assert drive.any() and (~drive).any()
     a = tm.wheel_soil_forces(soil=soil, **kw)
     b = tm.wheel_soil_forces(soil=soil, sinkage_slip=np.array(kw['slip'], dtype=float), **kw)
     for f in FORCE_FIELDS:
-        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+        np.testing.assert_array_equal(getattr(a, f)[drive], getattr(b, f)[drive])
     fast = tm.wheel_soil_forces(soil=soil, sinkage_slip=ss, **kw)
     ref = tm._wheel_soil_forces_reference(soil=soil, sinkage_slip=ss, **kw)
     py = _py_forces(kw, soil, None, None, None, sinkage_slip=ss)
@@ -343,6 +348,8 @@ def test_sinkage_slip_sets_the_exponent_only(soil_name):
         np.testing.assert_allclose(getattr(fast, f), py[f], rtol=1e-12, atol=1e-12)
     for i in range(24):
         s1 = dataclasses.replace(soil, n0=soil.n0 + soil.n1 * abs(float(np.clip(ss[i], -1, 1))), n1=0.0)
+        if not drive[i]:
+            s1 = dataclasses.replace(s1, c_P2=0.0)
         one = {k: (np.asarray(v)[i:i + 1] if np.ndim(v) else v) for k, v in kw.items()}
         r1 = tm._wheel_soil_forces_reference(soil=s1, mean_normal_force=float(np.mean(ref.normal)), **one)
         r0 = tm._wheel_soil_forces_reference(soil=soil, sinkage_slip=ss[i:i + 1],
