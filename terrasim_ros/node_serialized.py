@@ -38,7 +38,7 @@ import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 
 from terrasim_ros import ros_messages as rm
-from terrasim_ros.core.spatial import quat_to_matrix
+from terrasim_ros.core.spatial import matrix_to_quat_unnormalised, quat_to_matrix
 
 __all__ = ['CdrTemplate', 'TemplateError', 'StateSerializer', 'matrices_to_quats']
 
@@ -149,30 +149,13 @@ def matrices_to_quats(m: np.ndarray) -> np.ndarray:
         out[:, 3] = 0.25 * s
     else:
         for k in range(n):          # rare: fall back to the per-matrix branches
-            out[k] = _one_quat_raw(m[k])
+            out[k] = matrix_to_quat_unnormalised(m[k])
     norm = np.sqrt((out[:, None, :] @ out[:, :, None])[:, 0, 0])
     out /= norm[:, None]
     neg = out[:, 3] < 0
     if neg.any():
         out[neg] = -out[neg]
     return out
-
-
-def _one_quat_raw(m):
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    if trace > 0.0:
-        s = 2.0 * np.sqrt(trace + 1.0)
-        return np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
-                         (m[1, 0] - m[0, 1]) / s, 0.25 * s])
-    i = int(np.argmax([m[0, 0], m[1, 1], m[2, 2]]))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * np.sqrt(max(1.0 + m[i, i] - m[j, j] - m[k, k], 0.0))
-    q = np.empty(4)
-    q[i] = 0.25 * s
-    q[j] = (m[j, i] + m[i, j]) / s
-    q[k] = (m[k, i] + m[i, k]) / s
-    q[3] = (m[k, j] - m[j, k]) / s
-    return q
 
 
 _XYZ = ('x', 'y', 'z')

@@ -20,7 +20,7 @@ import numpy as np
 
 from terrasim_ros.core.engine import SimulationError, Simulator
 
-__all__ = ['ROVERS', 'SOILS', 'Drive', 'DriveResult', 'random_drive', 'run_drive']
+__all__ = ['ROVERS', 'SOILS', 'Drive', 'DriveResult', 'random_drive', 'command', 'run_drive']
 
 ROVERS = ('el_dorado_ii', 'rocker_bogie_6w')
 SOILS = ('toyoura_flat', 'toyoura_slope', 'dry_sand_lll', 'hit_lss1', 'lunar_regolith')
@@ -84,6 +84,19 @@ def random_drive(seed: int, *, duration: float = 20.0) -> Drive:
     return Drive(seed=seed, rover=rover, soil=soil, terrain=terrain, yaw=yaw, segments=segs)
 
 
+def command(sim, vx: float, wz: float, raw: bool) -> None:
+    """Send one segment's command: the body twist ``(vx m/s, wz rad/s)``, through the
+    command limits, or (``raw``) its zero-slip wheel speeds and steering angles as
+    raw arrays (steps that bypass the limits)."""
+    if raw:
+        w, a = sim.wheel_commands_for_twist(vx, wz)
+        sim.set_wheel_speeds(w)
+        if sim.ns:
+            sim.set_steering(a)
+    else:
+        sim.set_body_twist(vx, wz)
+
+
 def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
     """Run ``drive`` headless.  ``record`` (optional callable) gets every snapshot."""
     kw = {} if dt is None else {'dt': dt}
@@ -101,13 +114,7 @@ def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
     counts = {}
     try:
         for (t_end, vx, wz, raw) in drive.segments:
-            if raw:
-                w, a = sim.wheel_commands_for_twist(vx, wz)
-                sim.set_wheel_speeds(w)
-                if sim.ns:
-                    sim.set_steering(a)
-            else:
-                sim.set_body_twist(vx, wz)
+            command(sim, vx, wz, raw)
             moving_before = prev_cmd is not None and (prev_cmd[0] != 0.0 or prev_cmd[1] != 0.0)
             if flat and moving_before and vx == 0.0 and wz == 0.0:
                 stop_ref = (sim.snapshot().sinkage.copy(), min(t_end, sim.time + 2.0))

@@ -16,6 +16,7 @@ import pytest
 
 from terrasim_ros.core import compiled as compiled_mod
 from terrasim_ros.core.engine import Simulator
+from terrasim_ros.stress import command
 
 pytestmark = pytest.mark.skipif(not compiled_mod.HAVE_NUMBA, reason='needs numba')
 
@@ -34,13 +35,8 @@ def _drive(compiled, rover, soil, terrain, yaw, script, chunk):
     sim._compiled = compiled
     out = []
     for kind, a, b, steps in script:
-        if kind == 'twist':
-            sim.set_body_twist(a, b)
-        elif kind == 'raw':
-            w, ang = sim.wheel_commands_for_twist(a, b)
-            sim.set_wheel_speeds(w)
-            if sim.ns:
-                sim.set_steering(ang)
+        if kind in ('twist', 'raw'):
+            command(sim, a, b, kind == 'raw')
         elif kind == 'force':
             sim.set_external_force([a, b, 0.0])
         done = 0
@@ -144,13 +140,7 @@ def test_steps_the_kernel_hands_back_are_retried_by_the_reference_path():
         sim.reset(0.5, 0.5, drive.yaw)
         rows = []
         for (t_end, vx, wz, raw) in drive.segments:
-            if raw:
-                w, a = sim.wheel_commands_for_twist(vx, wz)
-                sim.set_wheel_speeds(w)
-                if sim.ns:
-                    sim.set_steering(a)
-            else:
-                sim.set_body_twist(vx, wz)
+            command(sim, vx, wz, raw)
             n = int(round((t_end - sim.time) / sim.dt))
             sim.step(max(n, 0))
             rows.append(_state(sim))

@@ -236,18 +236,8 @@ class BatchSimulator:
         for k, s in enumerate(sims):
             if not done[k]:
                 continue
-            arrays = [a[k].copy() for a in stacked]
-            # the arrays the single-rover path updates in place belong to the simulator
-            sc0 = s._soilc
-            sc0.z_max, sc0.f_max, sc0.anchor = arrays[6], arrays[7], arrays[8]
-            (s._slip_eff, s._skid_eff, s._dir_eff, s._slip_t, s._dir_t,
-             s._slip_z) = arrays[9:15]
-            s._cmd_w, s._cmd_s = arrays[16], arrays[17]
-            _compiled.write_back(s, arrays, int(done[k]))
-            s._last = _compiled.LastStep(s.nw, s.ns, tuple(b[k].copy() for b in bufs[:6]))
-            s._fn_prev = bufs[5][k, 0, :s.nw].copy()
-            s._C = bufs[6][k].copy()
-            s._limiter.target = arrays[18][4:6].copy()
+            _compiled.write_back(s, [a[k].copy() for a in stacked], int(done[k]),
+                                 [b[k] for b in bufs])
 
     def _finish(self, k, start, n, stride, st, sc, m, rp, rq, rv, rqq, rm, errors, fallback):
         """Rollout ``k`` from step ``start`` to ``n`` through ``Simulator.step``."""

@@ -141,7 +141,7 @@ def state_arrays(sim):
 def _buffers(sim):
     b = sim.__dict__.get('_kbuf')
     nw, ns, nv = sim.nw, sim.ns, sim.model.nv
-    if b is None or b[0].shape[1] != nw or b[5].shape[0] != 11:
+    if b is None:
         b = (np.empty((4, nw)), np.empty((4, nw, 3)), np.empty((nw, 3, 3)),
              np.empty(nw, dtype=np.bool_), np.empty((2, nw, 6)),
              np.zeros((11, max(nw, ns))), np.empty((nv, nv)))
@@ -210,10 +210,19 @@ def _info(nw, ns, vec, v3, frame, inside, w, f):
                 z=con.sinkage, z_eff=f[7, :nw], w_rel=f[8, :nw], tau_s=f[9, :ns])
 
 
-def write_back(sim, arrays, done: int) -> None:
-    """Install the state the kernel advanced by ``done`` (> 0) steps."""
-    (pos, quat, q, v, integral, sref, _zm, _fm, _an, _se, _ke, _de, _st, _dt, _sz, sc, _cw, _cs,
+def write_back(sim, arrays, done: int, buf) -> None:
+    """Install the state the kernel advanced by ``done`` (> 0) steps: ``arrays`` as
+    :func:`state_arrays` gave them (or copies of them: a batch's rows), ``buf``
+    the kernel's last-step buffers (:func:`_buffers`; copied here)."""
+    (pos, quat, q, v, integral, sref, zm, fm, an, se, ke, de, slt, dit, sz, sc, cw, cs,
      lstate, _fe) = arrays
+    # the arrays the reference path updates in place (already the simulator's own
+    # in the single-rover path)
+    sc0 = sim._soilc
+    sc0.z_max, sc0.f_max, sc0.anchor = zm, fm, an
+    sim._slip_eff, sim._skid_eff, sim._dir_eff, sim._slip_t, sim._dir_t, sim._slip_z = \
+        se, ke, de, slt, dit, sz
+    sim._cmd_w, sim._cmd_s = cw, cs
     st = sim._state
     st.base_position = pos
     st.base_quaternion = quat
@@ -229,10 +238,15 @@ def write_back(sim, arrays, done: int) -> None:
     mob = sim._mobility
     mob._stall, mob._slide, mob.state = float(sc[3]), float(sc[4]), STATES[int(sc[5])]
     li = sim._limiter
-    li.value, li.rate = lstate[0:2].copy(), lstate[2:4].copy()
+    li.value, li.rate, li.target = lstate[0:2].copy(), lstate[2:4].copy(), lstate[4:6].copy()
     sim._heading = lstate[6:8].copy()
     sim._steps += done
     sim._time = sim._steps * sim.dt
+    sim._last = LastStep(sim.nw, sim.ns, tuple(a.copy() for a in buf[:6]))
+    sim._fn_prev = buf[5][0, :sim.nw].copy()
+    sim._C = buf[6].copy()
+    if sim._settling:
+        sim._hold = buf[5][10, :sim.nw].copy()
 
 
 def settle(sim, n_max: int, n_min: int, keep: float):
@@ -250,11 +264,7 @@ def settle(sim, n_max: int, n_min: int, keep: float):
                         _tm._soil_params(sim.soil), *arrays, *buf, done)
     k = int(done[0])
     if k:
-        write_back(sim, arrays, k)
-        sim._last = LastStep(sim.nw, sim.ns, tuple(a.copy() for a in buf[:6]))
-        sim._fn_prev = buf[5][0, :sim.nw].copy()
-        sim._C = buf[6].copy()
-        sim._hold = buf[5][10, :sim.nw].copy()
+        write_back(sim, arrays, k, buf)
     return k, bool(done[1]), int(code)
 
 
@@ -272,8 +282,5 @@ def run(sim, n: int):
     code = run_steps(int(n), *args, sim._prm, _tm._soil_params(sim.soil), *arrays, *buf, done)
     k = int(done[0])
     if k:
-        write_back(sim, arrays, k)
-        sim._last = LastStep(sim.nw, sim.ns, tuple(a.copy() for a in buf[:6]))
-        sim._fn_prev = buf[5][0, :sim.nw].copy()
-        sim._C = buf[6].copy()
+        write_back(sim, arrays, k, buf)
     return k, int(code)

@@ -39,23 +39,28 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     return out
 
 
-def matrix_to_quat(m: np.ndarray) -> np.ndarray:
-    """Unit quaternion (4,) in xyzw order, with w >= 0, of rotation matrix ``m`` (3, 3)."""
-    m = np.asarray(m, dtype=float)
+def matrix_to_quat_unnormalised(m: np.ndarray) -> np.ndarray:
+    """Quaternion (4,) xyzw of rotation matrix ``m`` (3, 3) before normalisation and
+    sign choice (Shepperd's method: the branch of the largest diagonal term)."""
     trace = m[0, 0] + m[1, 1] + m[2, 2]
     if trace > 0.0:
         s = 2.0 * np.sqrt(trace + 1.0)
-        q = np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
-                      (m[1, 0] - m[0, 1]) / s, 0.25 * s])
-    else:
-        i = int(np.argmax([m[0, 0], m[1, 1], m[2, 2]]))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(max(1.0 + m[i, i] - m[j, j] - m[k, k], 0.0))
-        q = np.empty(4)
-        q[i] = 0.25 * s
-        q[j] = (m[j, i] + m[i, j]) / s
-        q[k] = (m[k, i] + m[i, k]) / s
-        q[3] = (m[k, j] - m[j, k]) / s
+        return np.array([(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
+                         (m[1, 0] - m[0, 1]) / s, 0.25 * s])
+    i = int(np.argmax([m[0, 0], m[1, 1], m[2, 2]]))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * np.sqrt(max(1.0 + m[i, i] - m[j, j] - m[k, k], 0.0))
+    q = np.empty(4)
+    q[i] = 0.25 * s
+    q[j] = (m[j, i] + m[i, j]) / s
+    q[k] = (m[k, i] + m[i, k]) / s
+    q[3] = (m[k, j] - m[j, k]) / s
+    return q
+
+
+def matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """Unit quaternion (4,) in xyzw order, with w >= 0, of rotation matrix ``m`` (3, 3)."""
+    q = matrix_to_quat_unnormalised(np.asarray(m, dtype=float))
     q /= np.linalg.norm(q)
     return -q if q[3] < 0 else q
 
