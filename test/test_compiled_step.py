@@ -2,7 +2,7 @@
 
 The reference is the Python stages of core.step (``Simulator(compiled=False)``),
 the engine as it was before the compiled call existed: the same scenario run
-both ways must agree to 1e-12 (relative; absolute near zero) in the state (positions, orientation, joint
+both ways must agree to 1e-11 (relative; absolute near zero) in the state (positions, orientation, joint
 coordinates and all velocities) and to rounding in the reported forces, over
 the things users do: drive, stop, reverse, turn in place, slopes, raw wheel
 commands, explicit steering, an external force; both rovers.
@@ -72,7 +72,11 @@ def test_compiled_step_reproduces_the_reference_step(name):
     ref, a = _drive(False, rover, soil, terrain, yaw, script, 25)
     fast, b = _drive(True, rover, soil, terrain, yaw, script, 25)
     assert a.shape == b.shape
-    np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+    # The two paths round differently (numpy stages against scalar loops, ~1e-16
+    # per step); over these 350-550-step drives the difference grows to
+    # up to 4e-12 (El-Dorado II's turn in place after the reversal); a wrong
+    # stage would differ by orders more.
+    np.testing.assert_allclose(b, a, rtol=1e-11, atol=1e-11)
     sa, sb = ref.snapshot(), fast.snapshot()
     assert sa.time == sb.time and sa.step == sb.step and sa.mobility == sb.mobility
     weight = ref._weight
@@ -129,24 +133,24 @@ def test_set_soil_switches_the_forces_and_keeps_the_state():
 
 
 def test_steps_the_kernel_hands_back_are_retried_by_the_reference_path():
-    """A random teleop drive (stress seed 12: rocker, Toyoura slope sand, 6 deg) whose
-    wheels overshoot at the full step: the compiled path leaves those steps to the
-    reference path's substep retries and the drive matches the reference."""
-    from terrasim_ros.stress import random_drive
-    drive = random_drive(12, duration=10.0)
+    """El-Dorado II dropped from 0.2 m onto toyoura_flat: the touch-down step
+    trips a guard at the full step (the only retry found once the active-set
+    re-solve stopped the wheel overshoots that used to need them: 0 in the first
+    100 stress drives); the compiled path leaves that step to the reference
+    path's substep retries, and the two runs agree."""
     out = {}
     for compiled in (True, False):
-        sim = Simulator(drive.rover, drive.soil, drive.terrain, compiled=compiled)
-        sim.reset(0.5, 0.5, drive.yaw)
+        sim = Simulator('el_dorado_ii', 'toyoura_flat', 'flat', compiled=compiled)
+        sim.reset(0.0, 0.0, 0.0, drop_height=0.2)
         rows = []
-        for (t_end, vx, wz, raw) in drive.segments:
-            command(sim, vx, wz, raw)
-            n = int(round((t_end - sim.time) / sim.dt))
-            sim.step(max(n, 0))
+        for _ in range(8):
+            sim.step(25)
             rows.append(_state(sim))
         out[compiled] = (sim.substep_retries, np.array(rows))
     assert out[True][0] == out[False][0] >= 1
-    np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-10, atol=1e-10)
+    # the impact amplifies the two paths' rounding (1.2e-10 m/s on 2.4e-4 m/s
+    # wheel-centre rates 50 steps after touch-down)
+    np.testing.assert_allclose(out[True][1], out[False][1], rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize('rover,soil,terrain,yaw', [

@@ -531,3 +531,20 @@ def test_drawbar_pull_steady_state_matches_terramechanics():
     s_ref = brentq(lambda x: total_dp(x) - pull, -0.3, 0.6)
     assert abs(s.drawbar_pull.sum() - pull) < 0.5
     assert np.all(np.abs(s.slip - s_ref) < 0.02), (s.slip, s_ref)
+
+
+def test_raw_step_to_max_speed_does_not_carry_a_light_wheel_through_the_governor():
+    """rocker_bogie_6w (light wheels, max_speed 1 rad/s) from rest, raw wheel
+    speeds beyond max_speed: the torque-saturated motors accelerate the wheels
+    into the governor band within a step; the governor's re-solve keeps them
+    on its line (it peaked at 1.146 max_speed on the second step before)."""
+    sim = Simulator('rocker_bogie_6w', 'toyoura_slope', 'flat')
+    sim.reset(0.5, 0.5, 0.0)
+    limit = np.array([w.max_speed for w in sim.model.wheels])
+    sim.set_wheel_speeds(3.0 * limit * np.array([1, -1] * (sim.nw // 2)))
+    peak = 0.0
+    for _ in range(200):
+        sim.step(1)
+        peak = max(peak, float(np.max(np.abs(sim.snapshot().wheel_speeds) / limit)))
+    # at most the governor line's 2 % under the rolling load, and the wheels did get there
+    assert 0.95 < peak <= 1.02

@@ -103,7 +103,7 @@ def test_commit_kernel_soil_memory_and_anchor_match_soilcontact(monkeypatch):
                        cohesion=sc0.cohesion, width=sc0.width, shear_modulus=sc0.shear_modulus)
         sc.z_max, sc.f_max, sc.anchor = zmax.copy(), fmax.copy(), anchor.copy()
         dt = prm[0]
-        sc.commit(z, z_eff, fn_load, np.hypot(vc[:, 0], vc[:, 1]) * dt)
+        sc.commit(z, z_eff, fn_load, speed * dt)
         u = U @ v_new
         sc.commit_anchor(u[:, 0] - r * u[:, 3], u[:, 1], dt, released)
         a = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
@@ -186,3 +186,76 @@ def test_public_dynamics_fallback_path_gives_the_same_steps(monkeypatch):
                  'wheel_wrenches'):
         x, y = getattr(a, name), getattr(b, name)
         np.testing.assert_allclose(x, y, rtol=1e-7, atol=1e-7 * max(1.0, float(np.abs(x).max())))
+
+
+def _active_set_reference(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa, zeta,
+                          wheel_dof, tau_w, damp_w, max_speed, max_torque, band, governor, v_new):
+    """The active-set re-solve in numpy (np.linalg.solve): grow the set of loading
+    wheels that rise and of motors past their governor line, re-solving each
+    time, until the solution crosses no other kink."""
+    v_new = v_new.copy()
+    nw = len(fn)
+    rising, gov = np.zeros(nw, dtype=bool), np.zeros(nw, dtype=bool)
+    tg, dg = np.zeros(nw), np.zeros(nw)
+    with np.errstate(divide='ignore', invalid='ignore'):   # wheels off the soil: unused
+        ku = kappa * fn / z_eff
+        cu = 2.0 * zeta * np.sqrt(ku * mw)
+    g = max_torque / (band * max_speed)
+    while True:
+        new = loading & ~rising & (nJ @ v_new > 0.0)
+        grown = new.any()
+        rising |= new
+        if governor:
+            w0, w1 = v[wheel_dof], v_new[wheel_dof]
+            t1 = tau_w - damp_w * (w1 - w0)
+            tol = 1e-9 * max_torque
+            up = t1 > g * (max_speed - w1) + tol
+            down = ~up & (t1 < -g * (max_speed + w1) - tol)
+            h0, l0 = g * (max_speed - w0), -g * (max_speed + w0)
+            t_new = np.where(up, np.where(h0 >= -max_torque, h0, -max_torque),
+                             np.where(l0 <= max_torque, l0, max_torque))
+            d_new = np.where(up, np.where(h0 >= -max_torque, g, 0.0), np.where(l0 <= max_torque, g, 0.0))
+            hit = ~gov & (up | down) & ((np.abs(t_new - tau_w) > tol) | (np.abs(d_new - damp_w) > 1e-12 * g))
+            tg, dg = np.where(hit, t_new, tg), np.where(hit, d_new, dg)
+            gov |= hit
+            grown = grown or hit.any()
+        if not grown:
+            return v_new, rising, gov
+        A2, K2 = A.copy(), Kt.copy()
+        for k in np.flatnonzero(rising):
+            outer = np.outer(nJ[k], nJ[k])
+            dK = ku[k] * outer - np.outer(Kw[k], nJ[k])
+            K2 += dK
+            A2 += dt * dt * dK + dt * cu[k] * outer
+        rhs = dt * (fgen - dt * (K2 @ v))
+        for k in np.flatnonzero(gov):
+            A2[wheel_dof[k], wheel_dof[k]] += dt * (dg[k] - damp_w[k])
+            rhs[wheel_dof[k]] += dt * (tg[k] - tau_w[k])
+        v_new = v + np.linalg.solve(A2, rhs)
+
+
+def test_active_set_kernel_matches_py_func_and_numpy(monkeypatch):
+    """The loading -> unloading and motor-governor re-solve against its py_func
+    and a numpy formulation, on the steps of the runs (the drop has rising
+    wheels; the raw wheel-speed step puts motors on their governor line)."""
+    calls = _record(monkeypatch, ['active_set_kernel'])
+    for sim, n in _runs():
+        sim.step(n)
+    s = Simulator('rocker_bogie_6w', 'toyoura_slope', 'flat', compiled=False)
+    s.reset(0.5, 0.5, 0.0)
+    s.set_wheel_speeds(np.full(s.nw, 3.0))
+    s.step(20)
+    got = calls['active_set_kernel']
+    assert len(got) >= 100
+    n_rising = n_gov = 0
+    for args in got:
+        _compare(ek.active_set_kernel, args)
+        a = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
+        assert ek.active_set_kernel(*a) == 0
+        v_ref, rising_ref, gov_ref = _active_set_reference(*args[:21])
+        np.testing.assert_array_equal(a[21], rising_ref)
+        np.testing.assert_array_equal(a[24], gov_ref)
+        np.testing.assert_allclose(a[20], v_ref, rtol=1e-10, atol=1e-12)
+        n_rising += int(rising_ref.any())
+        n_gov += int(gov_ref.any())
+    assert n_rising >= 3 and n_gov >= 1

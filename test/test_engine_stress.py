@@ -40,4 +40,8 @@ def test_forty_random_drives_stay_up():
     failed = [(s, f) for s, f, *_ in rows if f]
     assert not failed, failed
     assert sum(r[2] for r in rows) == 0                 # never a non-finite snapshot
+    # no single-step F_N dropout with sinkage present (seeds 34 and 35 had one
+    # each before the active-set re-solve, the continuous plastic law and the
+    # uncut normal force: docs/engine.md, "Plastic soil")
+    assert [(r[0], r[3]) for r in rows if r[3]] == []
     assert all(abs(r[6] - 20.0) < 1e-6 for r in rows)   # every drive ran to its end

@@ -13,6 +13,10 @@ import numpy as np
 
 from terrasim_ros.core import _dynamics_kernels as _dk
 from terrasim_ros.core._numba import HAVE_NUMBA, jit
+from terrasim_ros.core._numba import drop_stale_cache as _drop_stale_cache
+
+# the terms kernel inlines _dynamics_kernels: a change there must recompile it
+_drop_stale_cache(__file__, [_dk.__file__])
 
 __all__ = ['HAVE_NUMBA', 'terms_kernel']
 

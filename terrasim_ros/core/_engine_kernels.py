@@ -22,7 +22,7 @@ import numpy as np
 from terrasim_ros.core._numba import HAVE_NUMBA, jit as _jit
 
 __all__ = ['HAVE_NUMBA', 'contact_motion_kernel', 'soil_terms_kernel', 'commit_kernel',
-           'motor_kernel', 'implicit_kernel', 'integrate_kernel', 'lu_solve', 'PARAMS']
+           'motor_kernel', 'implicit_kernel', 'active_set_kernel', 'integrate_kernel', 'lu_solve', 'PARAMS']
 
 #: Exponent of the fresh-soil sinkage target of the rut memory: the loading
 #: curve grows about as z^(N + 1/2) (N ~ 0.6-1 for the shipped soils), so the
@@ -142,21 +142,26 @@ def soil_terms_kernel(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f
             zdot = -vz
             # plastic normal force (soilcontact.plastic_normal)
             unloading = (zg < ze) and (ze > 0.0) and (fm > 0.0)
+            # (continuous at z_max: both branches meet at max(F_max, F_load(z_max)))
             if unloading:
                 zs = ze if ze > 0.0 else 1.0
-                fs_ = fm if fm > 0.0 else 1.0
+                fs_ = max(fm if fm > 0.0 else 1.0, fl)
                 k_u = kappa * fs_ / zs
                 cu = 2.0 * zeta * math.sqrt(k_u * mwi)
                 f_el = fs_ - k_u * (ze - zg) + cu * zdot
                 f_el = min(max(f_el, 0.0), fs_)
                 fn5 = f_el
             elif ze > 0.0:
-                fn5 = fl
+                fn5 = max(fl, fm)
             else:
                 fn5 = 0.0
+            # the tangential outputs are the paper's at z_eff scaled by
+            # F_N / F_paper, at most 4x; the normal force itself is never cut
+            # (a cap on it took a wheel's support away when the loading curve
+            # weakened under a slipping wheel: stress seed 34)
             lam = min(fn5 / (fl if fl > 0.0 else 1.0), 4.0)
             # rest blend and static friction (Simulator._combine, soilcontact)
-            fn = lam * fl
+            fn = fn5
             # blend weight at the nominal speed scale for every row set: the
             # force is exact (set 0), and the Jacobian omits the term
             # (lam F_paper - F_stick) dw/du of the blend weight's speed
@@ -327,13 +332,15 @@ def commit_kernel(z, z_eff, fn_load, vc, U, v_new, released, speed, slip, skid, 
     eps = prm[12]
     for i in range(nw):
         rr = r[i]
-        # plastic memory
-        travel = math.hypot(vc[i, 0], vc[i, 1]) * dt
+        # plastic memory: relaxes over the soil the wheel passes, centre
+        # travel and rim slip alike (the speed scale u, as the sinkage slip):
+        # a wheel spinning in place excavates its rut and digs in
+        travel = speed[i] * dt
         zm = zmax[i]
         loading = z[i] >= zm
         z_new = max(z_eff[i], 0.0)
         normal = fn_load[i]
-        f_new = normal if loading else fmax[i]
+        f_new = max(fmax[i], normal)
         zp = max(z[i], 0.0)
         if not loading and z_new > 0.0:
             # fresh soil carries the elastic-branch load at a smaller sinkage:
@@ -477,6 +484,132 @@ def lu_solve(A, b, x):
         for j in range(i + 1, n):
             s -= A[i, j] * x[j]
         x[i] = s / A[i, i]
+    return 0
+
+
+@_jit
+def active_set_kernel(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa, zeta,
+                      wheel_dof, tau_w, damp_w, max_speed, max_torque, band, governor, v_new,
+                      rising, ku, cu, gov, tau_gov, d_gov):
+    """The step's two one-sided laws, re-solved until the solution obeys them.
+
+    The first solve (implicit_kernel) linearises each law at the start of the
+    step; a step may carry a wheel across the kink of one of them:
+
+    * plastic soil, loading -> unloading: a wheel evaluated on the loading
+      branch (``loading`` (nw,) bool) whose contact point rises after the solve
+      (``nJ v_new > 0``) goes on its elastic unloading line: stiffness ``ku =
+      kappa F_N / z_eff`` (N/m) along ``nJ`` in place of the loading tangent
+      ``Kw nJ^T``, and damping ``cu = 2 zeta sqrt(ku m_w)`` (N s/m);
+    * motor speed governor (``governor``; not while settling): a wheel whose
+      linearised motor torque ``tau_w - damp_w (w_new - w)`` ends above the
+      governor line ``g (max_speed - w_new)`` (or below ``-g (max_speed +
+      w_new)``), ``g = max_torque / (band max_speed)``, goes on that line for
+      the step (torque ``tau_gov`` at the start of the step, damping ``d_gov =
+      g``; a constant ``-+max_torque`` where the line is past the torque limit
+      at the start): a torque-saturated motor can no longer accelerate its
+      wheel through the governor band and past ``max_speed`` in one step.
+
+    Repeated while a re-solve puts another wheel across a kink: the sets only
+    grow, so at most ``2 nw`` re-solves.  ``A``, ``Kt`` (nv, nv), ``fgen`` (nv,):
+    the first solve's system, ``v`` (nv,) velocities at the start of the step,
+    ``dt`` (s); ``nJ``, ``Kw`` (nw, nv); ``fn``, ``z_eff``, ``mw`` (nw,);
+    ``wheel_dof`` (nw,) int, ``tau_w`` (N m), ``damp_w`` (N m s/rad),
+    ``max_speed`` (rad/s), ``max_torque`` (N m) (nw,).  Updated: ``v_new``
+    (nv,); written: ``rising``, ``gov`` (nw,) bool and ``ku``, ``cu``,
+    ``tau_gov``, ``d_gov`` (nw,) (0 where not set).  Returns 0, or 1 if a
+    re-solve is singular.
+    """
+    nw = nJ.shape[0]
+    nv = v.shape[0]
+    A2 = np.empty((nv, nv))
+    K2 = np.empty((nv, nv))
+    rhs = np.empty(nv)
+    dv = np.empty(nv)
+    for i in range(nw):
+        rising[i] = False
+        ku[i] = 0.0
+        cu[i] = 0.0
+        gov[i] = False
+        tau_gov[i] = 0.0
+        d_gov[i] = 0.0
+    for _it in range(2 * nw):
+        grown = False
+        for i in range(nw):
+            if loading[i] and not rising[i]:
+                s = 0.0
+                for p in range(nv):
+                    s += nJ[i, p] * v_new[p]
+                if s > 0.0:
+                    rising[i] = True
+                    grown = True
+                    k = kappa * fn[i] / z_eff[i]
+                    ku[i] = k
+                    cu[i] = 2.0 * zeta * math.sqrt(k * mw[i])
+        if governor:
+            for i in range(nw):
+                if gov[i]:
+                    continue
+                wd = wheel_dof[i]
+                w0 = v[wd]
+                w1 = v_new[wd]
+                tm = max_torque[i]
+                ms = max_speed[i]
+                g = tm / (band * ms)
+                t1 = tau_w[i] - damp_w[i] * (w1 - w0)
+                tol = 1e-9 * tm
+                tg = 0.0
+                dg = 0.0
+                hit = False
+                if t1 > g * (ms - w1) + tol:
+                    hit = True
+                    h0 = g * (ms - w0)
+                    if h0 >= -tm:
+                        tg = h0
+                        dg = g
+                    else:
+                        tg = -tm
+                elif t1 < -g * (ms + w1) - tol:
+                    hit = True
+                    l0 = -g * (ms + w0)
+                    if l0 <= tm:
+                        tg = l0
+                        dg = g
+                    else:
+                        tg = tm
+                if hit and (abs(tg - tau_w[i]) > tol or abs(dg - damp_w[i]) > 1e-12 * g):
+                    gov[i] = True
+                    grown = True
+                    tau_gov[i] = tg
+                    d_gov[i] = dg
+        if not grown:
+            return 0
+        for p in range(nv):
+            for q in range(nv):
+                A2[p, q] = A[p, q]
+                K2[p, q] = Kt[p, q]
+        for i in range(nw):
+            if rising[i]:
+                for p in range(nv):
+                    for q in range(nv):
+                        o = nJ[i, p] * nJ[i, q]
+                        dk = ku[i] * o - Kw[i, p] * nJ[i, q]
+                        K2[p, q] += dk
+                        A2[p, q] += dt * dt * dk + dt * cu[i] * o
+        for p in range(nv):
+            s = 0.0
+            for q in range(nv):
+                s += K2[p, q] * v[q]
+            rhs[p] = dt * (fgen[p] - dt * s)
+        for i in range(nw):
+            if gov[i]:
+                wd = wheel_dof[i]
+                A2[wd, wd] += dt * (d_gov[i] - damp_w[i])
+                rhs[wd] += dt * (tau_gov[i] - tau_w[i])
+        if lu_solve(A2, rhs, dv):
+            return 1
+        for p in range(nv):
+            v_new[p] = v[p] + dv[p]
     return 0
 
 

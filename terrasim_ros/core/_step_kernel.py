@@ -30,11 +30,20 @@ import numpy as np
 
 from terrasim_ros.core._numba import HAVE_NUMBA, numba
 from terrasim_ros.core._numba import jit as _jit
+from terrasim_ros.core._numba import drop_stale_cache as _drop_stale_cache
+from terrasim_ros.core import (_contact_kernels, _dynamics_kernels, _dynamics_terms_kernel,
+                               _engine_kernels, _terramechanics_kernels)
+
+# the step inlines the kernels of these modules: a change to them must recompile it
+_drop_stale_cache(__file__, [m.__file__ for m in (
+    _contact_kernels, _dynamics_kernels, _dynamics_terms_kernel, _engine_kernels,
+    _terramechanics_kernels)])
 from terrasim_ros.core._contact_kernels import contacts_kernel
 from terrasim_ros.core._dynamics_terms_kernel import terms_kernel
 from terrasim_ros.core._engine_kernels import (commit_kernel, contact_motion_kernel,
                                                implicit_kernel, integrate_kernel, lu_solve,
-                                               motor_kernel, soil_terms_kernel)
+                                               motor_kernel, soil_terms_kernel,
+                                               active_set_kernel)
 from terrasim_ros.core._terramechanics_kernels import forces_kernel, motion_kernel
 
 __all__ = ['HAVE_NUMBA', 'CODES', 'run_steps', 'run_batch', 'KC']
@@ -336,41 +345,20 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         return 5
     # plastic soil, loading -> unloading within the step (step.advance)
     z_eff = z2[:nw]
-    fn_a = parts[2]
-    anyr = False
-    rising = np.zeros(nw, dtype=np.bool_)
-    for i in range(nw):
-        if flags[0, i]:
-            s = 0.0
-            for p in range(nv):
-                s += nJ[i, p] * v_new[p]
-            if s > 0.0:
-                rising[i] = True
-                anyr = True
-    if anyr:
-        A2 = A.copy()
-        K2 = Kt.copy()
-        for i in range(nw):
-            if rising[i]:
-                ku = prm[1] * fn_a[i] / z_eff[i]
-                cu = 2.0 * prm[2] * math.sqrt(ku * mw[i])
-                for p in range(nv):
-                    for qq in range(nv):
-                        o = nJ[i, p] * nJ[i, qq]
-                        dk = ku * o - Kw[i, p] * nJ[i, qq]
-                        K2[p, qq] += dk
-                        A2[p, qq] += dt * dt * dk + dt * cu * o
-        rhs = np.empty(nv)
-        for p in range(nv):
-            s = 0.0
-            for qq in range(nv):
-                s += K2[p, qq] * v[qq]
-            rhs[p] = dt * (fgen[p] - dt * s)
-        dv = np.empty(nv)
-        if lu_solve(A2, rhs, dv):
-            return 13
-        for p in range(nv):
-            v_new[p] = v[p] + dv[p]
+    # and the motor speed governor (active_set_kernel)
+    rising = np.empty(nw, dtype=np.bool_)
+    ku_a = np.empty(nw)
+    cu_a = np.empty(nw)
+    gov = np.empty(nw, dtype=np.bool_)
+    tau_gov = np.empty(nw)
+    d_gov = np.empty(nw)
+    if active_set_kernel(A, Kt, fgen, v, dt, flags[0], nJ, Kw, parts[2], z_eff, mw, prm[1],
+                         prm[2], wheel_dof, tau_w, damp_w, max_speed, max_torque, kc[7],
+                         not settling, v_new, rising, ku_a, cu_a, gov, tau_gov, d_gov):
+        return 13
+    for k in range(nw):
+        if gov[k]:
+            tau_w[k] = tau_gov[k]
     pos_n = np.empty(3)
     quat_n = np.empty(4)
     q_n = np.empty(nq)
@@ -417,7 +405,13 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         for j in range(6):
             t = dWc[i, j, 0] * du[0] + dWc[i, j, 1] * du[1] + dWc[i, j, 2] * du[2] \
                 + dWc[i, j, 3] * du[3]
-            Wr[i, j] += t + dWc[i, j, 4] * dz
+            if rising[i]:
+                # on its elastic line in the re-solve (step.applied_wrench)
+                if j == 2:
+                    t += ku_a[i] * dz - cu_a[i] * du[2]
+            else:
+                t += dWc[i, j, 4] * dz
+            Wr[i, j] += t
     # snapshot fields of this step (before the commit changes the slip states)
     for i in range(nw):
         for a in range(4):

@@ -25,8 +25,10 @@ to.  With the geometric sinkage ``z`` of this step:
   ``zdot`` the sinkage rate (> 0 sinking).  The energy stored on the elastic
   line is ``1 / kappa`` of the loading work at most, and damped, so a dropped
   rover does not bounce.
-* the memory relaxes as the wheel moves over fresh soil: after a step in
-  which the wheel centre travels ``d`` along the contact plane,
+* the memory relaxes as the wheel passes over soil: after a step in which
+  the wheel covers ``d = u dt`` of soil, ``u = |(v_x, v_y, r w)|`` the speed
+  scale (centre travel and rim slip alike, the travel of the sinkage slip,
+  so a wheel spinning in place excavates its rut and digs in),
   ``z_max <- z+ + (z_max - z+) exp(-d / L)`` with ``z+ = max(z, 0)`` (and
   ``F_max`` likewise toward the loading-curve force) and
   ``L = sqrt(z_max (2 r - z_max))`` (the length of the front half of the
@@ -149,32 +151,38 @@ class PlasticSoilContact:
 
         ``z`` geometric sinkage, ``z_eff`` = max(z, z_max) (m), ``fn_load`` the
         loading-curve normal force at ``z_eff`` (N), ``zdot`` sinkage rate (m/s).
-        On the loading branch (``z >= z_max``) it is ``fn_load``; below, the
-        unloading line through the remembered peak ``(z_max, F_max)`` with
-        stiffness ``kappa F_max / z_max`` plus the elastic-branch damping,
-        clipped to ``[0, F_max]``.  ``wheel_mass`` and ``f_max`` override the
-        per-wheel values (for stacked rows).
+        On the loading branch (``z >= z_max``) it is ``max(fn_load, F_max)``;
+        below, the unloading line through the peak ``(z_max, F_pk)``,
+        ``F_pk = max(F_max, fn_load)``, with stiffness ``kappa F_pk / z_max``
+        plus the elastic-branch damping, clipped to ``[0, F_pk]``.  Both
+        branches meet at ``z_max``, so the force is continuous in ``z`` even
+        when the remembered ``F_max`` and the loading curve's force at
+        ``z_max`` differ (they do while the memory relaxes over travel, or
+        when the slip states change the loading curve).  ``wheel_mass`` and
+        ``f_max`` override the per-wheel values (for stacked rows).
         """
         mw = self.wheel_mass if wheel_mass is None else wheel_mass
         fm = self.f_max if f_max is None else f_max
         unloading = (z < z_eff) & (z_eff > 0.0) & (fm > 0.0)
         zs = np.where(z_eff > 0.0, z_eff, 1.0)
-        fs = np.where(fm > 0.0, fm, 1.0)
+        fs = np.maximum(np.where(fm > 0.0, fm, 1.0), fn_load)
         k_u = self.kappa * fs / zs
         c = 2.0 * self.zeta * np.sqrt(k_u * mw)
         f_el = np.clip(fs - k_u * (z_eff - z) + c * zdot, 0.0, fs)
-        return np.where(unloading, f_el, np.where(z_eff > 0.0, fn_load, 0.0))
+        return np.where(unloading, f_el, np.where(z_eff > 0.0, np.maximum(fn_load, fm), 0.0))
 
     def commit(self, z, z_eff, fn_load, travel) -> None:
         """Update the memory after a step with sinkage ``z``, ``z_eff`` (m), the
-        loading-curve normal force at ``z_eff`` (N) and the distance travelled
-        over the soil (m): loading moves the peak ``(z_max, F_max)``; travel
-        relaxes it toward fresh soil at the current sinkage (``z_max -> z``,
-        ``F_max -> F_load``) over the contact-patch length."""
+        loading-curve normal force at ``z_eff`` (N) and the soil the wheel
+        passed, ``u dt`` (m, the speed scale times the step): loading moves the peak ``(z_max, F_max)``; the peak
+        force is the one the step carried there, ``max(F_max, F_load)``
+        (:meth:`plastic_normal`); travel relaxes it toward fresh soil at the
+        current sinkage (``z_max -> z``, ``F_max -> F_load``) over the
+        contact-patch length."""
         normal = fn_load
         loading = z >= self.z_max
         z_new = np.maximum(z_eff, 0.0)
-        f_new = np.where(loading, normal, self.f_max)
+        f_new = np.maximum(self.f_max, normal)
         zp = np.maximum(z, 0.0)
         # On the elastic branch the stiff unloading line holds z just below
         # z_max; fresh soil carries that load at a smaller sinkage, so relax

@@ -33,6 +33,7 @@ import numpy as np
 from terrasim_ros.core import dynamics as _dyn
 from terrasim_ros.core import terramechanics as _tm
 from terrasim_ros.core import _engine_kernels as _ek
+from terrasim_ros.core import actuators as _act
 from terrasim_ros.core.contact import wheel_contacts
 
 __all__ = ['SimulationError', 'advance', 'evaluate', 'soil_forces', 'deep_sinkage', 'preslip',
@@ -343,8 +344,10 @@ def applied_wrench(sim, info, v, v_new, dt) -> None:
     wrench at the start of the step plus its linearisation over the step,
     ``W + dW/du U (v_new - v) - dW/dz dt (z_e^T J_v) v_new`` (the terms
     ``-C dv - dt K v_new`` of the solve), so that what is recorded is what
-    moved the rover.  (The unloading re-solve's stiffness of a rising wheel is
-    not included: its normal force is the loading value linearised.)"""
+    moved the rover.  For a wheel the unloading re-solve put on its elastic line
+    (``info['rising']``) the sinkage term is that line's: the normal force
+    changes by ``k_u dz - c_u (z_e^T J_v) (v_new - v)`` and the other components
+    have no sinkage term, as in the re-solve."""
     r = sim._r
     wc = info['wc']
     W = np.empty_like(wc)
@@ -355,7 +358,12 @@ def applied_wrench(sim, info, v, v_new, dt) -> None:
     dWc = info['dWc']
     du = np.einsum('iap,p->ia', info['U'], v_new - v)
     dz = -dt * (info['nJ'] @ v_new)
-    W += np.einsum('ijc,ic->ij', dWc[:, :, :4], du) + dWc[:, :, 4] * dz[:, None]
+    dWz = dWc[:, :, 4].copy()
+    for k in np.flatnonzero(info.get('rising', ())):
+        dWz[k] = 0.0
+        dWz[k, 2] = info['ku'][k]
+        W[k, 2] -= info['cu'][k] * du[k, 2]
+    W += np.einsum('ijc,ic->ij', dWc[:, :, :4], du) + dWz * dz[:, None]
     out = np.empty_like(wc)
     out[:, :3] = W[:, :3]
     out[:, 3] = W[:, 3] - r * W[:, 1]
@@ -421,23 +429,29 @@ def advance(sim, *, settling: bool = False, count: bool = True) -> None:
         # plastic soil, loading -> unloading within the step: a wheel evaluated
         # on the loading branch whose contact point now rises would keep the
         # (large, dynamic) loading force for the whole step and be ejected.
-        # Redo the solve with those wheels on the unloading line (stiffness
-        # kappa F / z, its damping) instead of the loading-curve tangent.
-        loading = info['loading']
-        if loading.any():
-            rising = loading & ((info['nJ'] @ v_new) > 0.0)
-            if rising.any():
-                sc = sim._soilc
-                A2, K2 = A.copy(), Kt.copy()
-                for k in np.flatnonzero(rising):
-                    ku = sc.kappa * info['fn'][k] / info['z_eff'][k]
-                    cu = 2.0 * sc.zeta * math.sqrt(ku * float(sc.wheel_mass[k]))
-                    outer = np.outer(info['Jn'][k], info['nJ'][k])
-                    dK = ku * outer - np.outer(info['Kw'][k], info['nJ'][k])
-                    K2 += dK
-                    A2 += dt * dt * dK + dt * cu * outer
-                dv = np.linalg.solve(A2, dt * (fgen - dt * (K2 @ v)))
-                v_new = v + dv
+        # Re-solve with those wheels on the unloading line (stiffness kappa F / z,
+        # its damping) instead of the loading-curve tangent, and again while a
+        # re-solve makes another loading wheel rise (an active set that only
+        # grows).  A single pass let a wheel kept on the soft loading tangent
+        # rise through its whole elastic range in one step (a one-step F_N
+        # dropout, stress seed 35).
+        # The motor speed governor likewise: a torque-saturated motor whose wheel
+        # the step would carry through the governor band goes on its line
+        # (_engine_kernels.active_set_kernel).
+        sc = sim._soilc
+        nw = sim.nw
+        rising, gov = np.zeros(nw, dtype=bool), np.zeros(nw, dtype=bool)
+        ku, cu, tau_gov, d_gov = np.zeros(nw), np.zeros(nw), np.zeros(nw), np.zeros(nw)
+        mot = sim._motors
+        if _ek.active_set_kernel(A, Kt, fgen, v, dt, info['loading'], info['nJ'], info['Kw'],
+                                 info['fn'], info['z_eff'], sc.wheel_mass, sc.kappa, sc.zeta,
+                                 sim._wheel_dof, info['tau_w'], D[sim._wheel_dof],
+                                 mot.max_speed, mot.max_torque, _act.SPEED_BAND, not settling,
+                                 v_new, rising, ku, cu, gov, tau_gov, d_gov):
+            fail(sim, 'singular unloading re-solve')
+        if gov.any():
+            info['tau_w'] = np.where(gov, tau_gov, info['tau_w'])
+        info['rising'], info['ku'], info['cu'] = rising, ku, cu
         if settling:
             # torque the wheel motors must hold at rest: the one that zeroes the
             # wheels' generalized force (static balance of each wheel joint)
