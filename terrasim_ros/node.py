@@ -5,13 +5,14 @@ A thin rclpy shell around :class:`terrasim_ros.core.engine.Simulator`:
 - a dedicated **physics thread** steps the engine at ``physics_rate`` (Hz),
   paced on the steady clock to ``real_time_factor`` (0 = as fast as possible),
   in one ``Simulator.step(n)`` call per publish period of
-  ``n = physics_rate / publish_rate`` steps; it applies the newest command at
-  the start of each period and publishes after it, stamped with simulation
-  time (serialized once, :mod:`terrasim_ros.node_serialized`);
-- subscriptions and services run in a ``MultiThreadedExecutor`` (commands in
-  one mutually exclusive callback group, services in a reentrant one), so the
-  node answers while the physics runs, and slow work (reading a DEM, building
-  the terrain mesh) happens outside the physics thread;
+  ``n = physics_rate / publish_rate`` steps; at the start of each period it
+  takes the command messages that arrived (:mod:`terrasim_ros.node_polled`),
+  applies the newest command, and publishes after the period, stamped with
+  simulation time (serialized once, :mod:`terrasim_ros.node_serialized`);
+- services, parameters and timers run in a ``MultiThreadedExecutor``
+  (services in a reentrant callback group), so the node answers while the
+  physics runs, and slow work (reading a DEM, building the terrain mesh)
+  happens outside the physics thread;
 - recording writes everything published plus every command received to a
   rosbag2 MCAP bag (:mod:`terrasim_ros.rosbag`).
 
@@ -298,22 +299,22 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
         return [w.name for w in self._model.wheels]
 
     def _create_subscriptions(self, stamped: bool):
-        group = MutuallyExclusiveCallbackGroup()
+        # Taken by the physics thread at the start of each period, not by the
+        # executor (node_polled.py: executor wake-ups cost ~3.5 ms each message).
+        from terrasim_ros.node_polled import PolledSubscriptions
+        self._commands = polled = PolledSubscriptions()
         qos = self._in_qos
         log = self._log
         if stamped:
-            self.create_subscription(TwistStamped, CMD_VEL,
-                                     guarded(self._on_twist_stamped, log, CMD_VEL),
-                                     qos[CMD_VEL], callback_group=group)
+            polled.add(self, TwistStamped, CMD_VEL, guarded(self._on_twist_stamped, log, CMD_VEL),
+                       qos[CMD_VEL])
         else:
-            self.create_subscription(Twist, CMD_VEL, guarded(self._on_twist, log, CMD_VEL),
-                                     qos[CMD_VEL], callback_group=group)
-        self.create_subscription(Float64MultiArray, WHEEL_COMMANDS,
-                                 guarded(self._on_wheels, log, WHEEL_COMMANDS),
-                                 qos[WHEEL_COMMANDS], callback_group=group)
-        self.create_subscription(Float64MultiArray, STEERING_COMMANDS,
-                                 guarded(self._on_steering, log, STEERING_COMMANDS),
-                                 qos[STEERING_COMMANDS], callback_group=group)
+            polled.add(self, Twist, CMD_VEL, guarded(self._on_twist, log, CMD_VEL), qos[CMD_VEL])
+        polled.add(self, Float64MultiArray, WHEEL_COMMANDS,
+                   guarded(self._on_wheels, log, WHEEL_COMMANDS), qos[WHEEL_COMMANDS])
+        polled.add(self, Float64MultiArray, STEERING_COMMANDS,
+                   guarded(self._on_steering, log, STEERING_COMMANDS), qos[STEERING_COMMANDS])
+        group = MutuallyExclusiveCallbackGroup()
         # DDS silently ignores a cmd_vel publisher of the other Twist type: say so, once.
         from rclpy.clock import Clock, ClockType
         self._cmd_vel_type = ('geometry_msgs/msg/TwistStamped' if stamped
@@ -323,7 +324,8 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _check_cmd_vel_types(self):
-        from terrasim_ros.node_commands import type_mismatch_warnings
+        from rclpy.qos import ReliabilityPolicy
+        from terrasim_ros.node_commands import qos_mismatch_warnings, type_mismatch_warnings
         topic = self.resolve_topic_name(CMD_VEL)
         infos = self.get_publishers_info_by_topic(topic)
         for text in type_mismatch_warnings(
@@ -331,6 +333,18 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
                 [(i.node_namespace, i.node_name, i.topic_type) for i in infos],
                 self._cmd_vel_warned):
             self.get_logger().warning(text)
+        # what rclpy's default incompatible-QoS event handler said (node_polled.py)
+        for name in (CMD_VEL, WHEEL_COMMANDS, STEERING_COMMANDS):
+            topic = self.resolve_topic_name(name)
+            if name != CMD_VEL:
+                infos = self.get_publishers_info_by_topic(topic)
+            reliable = self._in_qos[name].reliability == ReliabilityPolicy.RELIABLE
+            for text in qos_mismatch_warnings(
+                    topic, reliable,
+                    [(i.node_namespace, i.node_name,
+                      i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT)
+                     for i in infos], self._cmd_vel_warned):
+                self.get_logger().warning(text)
 
     def _create_services(self):
         group = ReentrantCallbackGroup()
@@ -479,6 +493,7 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
         while not self._stop.is_set():
             try:
                 self._handle_requests()
+                self._commands.poll()            # commands arrived since the last period
                 stepping = self._step_periods > 0
                 halted = self._fault.active
                 if (self._paused and not stepping) or halted:

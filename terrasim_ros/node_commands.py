@@ -209,3 +209,26 @@ def type_mismatch_warnings(topic: str, expected: str, publishers, seen: set) -> 
         out.append(f'{topic}: {node} publishes {type_name} but this node subscribes '
                    f'{expected}: its messages are not received{hint}')
     return out
+
+
+def qos_mismatch_warnings(topic: str, reliable: bool, publishers, seen: set) -> list:
+    """Warnings for publishers on ``topic`` that a ``reliable`` subscription never hears (each once).
+
+    ``publishers``: iterable of ``(node_namespace, node_name, best_effort)``
+    (``best_effort``: the publisher offers BEST_EFFORT reliability); a
+    RELIABLE subscription is not matched with a BEST_EFFORT publisher (the
+    only way a VOLATILE, KEEP_LAST subscription can be incompatible).
+    ``seen`` (mutated) holds the publishers already warned about.
+    """
+    out = []
+    if not reliable:
+        return out
+    for ns, name, best_effort in publishers:
+        key = (topic, ns, name)
+        if not best_effort or key in seen:
+            continue
+        seen.add(key)
+        node = (ns.rstrip('/') + '/' + name) if name else '(unknown node)'
+        out.append(f'{topic}: {node} publishes BEST_EFFORT but this node subscribes RELIABLE '
+                   '(incompatible QoS): its messages are not received; publish RELIABLE')
+    return out
