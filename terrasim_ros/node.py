@@ -435,7 +435,13 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
         out = self._serializer.messages(snap)      # (topic, CDR bytes) (node_serialized.py)
         pubs = self._pubs
         for topic, msg in out:
-            pubs[topic].publish(msg)
+            pub = pubs[topic]
+            if type(msg) is bytes:               # Publisher.publish(bytes) without its checks
+                handle = pub.handle
+                with handle:
+                    handle.publish_raw(msg)
+            else:
+                pub.publish(msg)
         rec = self._recorder
         if rec.active:
             for topic, msg in out:

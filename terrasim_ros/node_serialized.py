@@ -38,9 +38,11 @@ import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 
 from terrasim_ros import ros_messages as rm
-from terrasim_ros.core.spatial import matrix_to_quat_unnormalised, quat_to_matrix
+from terrasim_ros.core.sensors import unit_rotation
+from terrasim_ros.core.spatial import matrix_to_quat_unnormalised
 
-__all__ = ['CdrTemplate', 'TemplateError', 'StateSerializer', 'matrices_to_quats']
+__all__ = ['CdrTemplate', 'TemplateError', 'StateSerializer', 'matrices_to_quats',
+           'LinkTransforms']
 
 #: Sentinel bit patterns (little-endian): distinctive, finite, never a real value.
 _DOUBLE_BASE = 0x0123_4567_89A0_0000
@@ -133,29 +135,70 @@ class CdrTemplate:
 def matrices_to_quats(m: np.ndarray) -> np.ndarray:
     """``core.spatial.matrix_to_quat`` of each rotation matrix of ``m`` (n, 3, 3) -> (n, 4).
 
-    The same arithmetic, branch by branch, vectorised (bit-identical results;
-    test_node_serialized.py checks that against the core function).
+    The same arithmetic, branch by branch, on Python floats, and the same
+    norm (a (1, 4) @ (4, 1) product is numpy's dot, as ``np.linalg.norm``'s);
+    bit-identical results (test_node_serialized.py checks that against the
+    core function).
     """
     m = np.asarray(m, dtype=float)
-    n = m.shape[0]
-    out = np.empty((n, 4))
-    trace = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
-    pos = trace > 0.0
-    if pos.all():
-        s = 2.0 * np.sqrt(trace + 1.0)
-        out[:, 0] = (m[:, 2, 1] - m[:, 1, 2]) / s
-        out[:, 1] = (m[:, 0, 2] - m[:, 2, 0]) / s
-        out[:, 2] = (m[:, 1, 0] - m[:, 0, 1]) / s
-        out[:, 3] = 0.25 * s
-    else:
-        for k in range(n):          # rare: fall back to the per-matrix branches
-            out[k] = matrix_to_quat_unnormalised(m[k])
-    norm = np.sqrt((out[:, None, :] @ out[:, :, None])[:, 0, 0])
-    out /= norm[:, None]
+    rows = []
+    for k, ((m00, m01, m02), (m10, m11, m12), (m20, m21, m22)) in enumerate(m.tolist()):
+        trace = m00 + m11 + m22
+        if trace > 0.0:
+            s = 2.0 * math.sqrt(trace + 1.0)
+            rows.append(((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s))
+        else:                        # rare: the other branches, as the core function
+            rows.append(tuple(matrix_to_quat_unnormalised(m[k]).tolist()))
+    out = np.array(rows, dtype=float).reshape(-1, 4)
+    out /= np.sqrt((out[:, None, :] @ out[:, :, None])[:, 0, 0])[:, None]
     neg = out[:, 3] < 0
     if neg.any():
         out[neg] = -out[neg]
     return out
+
+
+class LinkTransforms:
+    """``core.link_frames.movable_transforms(tree, q)``'s rotations, bit for bit, in fewer numpy calls.
+
+    The Rodrigues rotations about the joint axes (``axis_rotations``: ``c I + s
+    [a]x + (1 - c) a a^T``, element by element) on Python floats from numpy's
+    cos and sin, then the same stacked product with the origin rotations; the
+    translations of revolute joints are the origins.  A tree with prismatic
+    joints goes through the core function (test_node_serialized.py compares).
+    """
+
+    def __init__(self, tree):
+        self.tree = tree
+        self.prismatic = bool(np.any(tree.prismatic))
+        self._rev = ~np.asarray(tree.prismatic, bool)
+        self._origin = np.ascontiguousarray(tree.origin_rotation[self._rev])
+        self._axes = [tuple(a) for a in np.asarray(tree.axis, float)[self._rev].tolist()]
+        self._xyz = np.array(tree.origin_translation, dtype=float)
+        self._all_revolute = bool(self._rev.all())
+
+    def __call__(self, q: np.ndarray) -> tuple:
+        """``(rotation (nm, 3, 3), translation (nm, 3))`` for finite joint positions ``q`` (nm,)."""
+        tree = self.tree
+        if self.prismatic or not self._axes:
+            from terrasim_ros.core.link_frames import movable_transforms
+            return movable_transforms(tree, q)
+        t = q[self._rev]
+        mats = []
+        for (a0, a1, a2), c, s in zip(self._axes, np.cos(t).tolist(), np.sin(t).tolist()):
+            d = 1.0 - c
+            mats.append(
+                ((c * 1.0 + s * 0.0 + d * (a0 * a0), c * 0.0 + s * -a2 + d * (a0 * a1),
+                  c * 0.0 + s * a1 + d * (a0 * a2)),
+                 (c * 0.0 + s * a2 + d * (a1 * a0), c * 1.0 + s * 0.0 + d * (a1 * a1),
+                  c * 0.0 + s * -a0 + d * (a1 * a2)),
+                 (c * 0.0 + s * -a1 + d * (a2 * a0), c * 0.0 + s * a0 + d * (a2 * a1),
+                  c * 1.0 + s * 0.0 + d * (a2 * a2))))
+        rot = self._origin @ np.array(mats)
+        if not self._all_revolute:
+            full = np.array(tree.origin_rotation, dtype=float)
+            full[self._rev] = rot
+            rot = full
+        return rot, self._xyz
 
 
 _XYZ = ('x', 'y', 'z')
@@ -175,33 +218,64 @@ class _TemplateSet:
 
     ``templates``: list of (topic, CdrTemplate).  :meth:`fill` takes the
     concatenation of every template's values, in order, and one stamp.
+
+    CDR aligns a float64 to 8 bytes and an int32 to 4 from the end of the
+    4-byte encapsulation header, so each template is placed 4 bytes past a
+    multiple of 8 in an 8-byte aligned buffer: then every value is one
+    element of a float64 view and every stamp field one of a uint32 view
+    (a few hundred element writes instead of eight times as many byte
+    writes).  A layout where that does not hold is filled byte by byte.
     """
 
     def __init__(self, templates):
         self.topics = [topic for topic, _ in templates]
         self.msg_types = [tpl.msg_type for _, tpl in templates]
-        sizes = [len(tpl._buf) for _, tpl in templates]
-        starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
-        self._slices = list(zip(starts[:-1], starts[1:]))
-        self._buf = bytearray(b''.join(bytes(tpl._buf) for _, tpl in templates))
-        self._u8 = np.frombuffer(self._buf, dtype=np.uint8)
-        self._view = memoryview(self._buf)
+        starts, at = [], 4
+        for _, tpl in templates:
+            starts.append(at)
+            at += len(tpl._buf)
+            at += (4 - at) % 8               # the next one 4 bytes past a multiple of 8
+        self._slices = [(a, a + len(tpl._buf)) for a, (_, tpl) in zip(starts, templates)]
+        self._f64 = np.zeros((at + 7) // 8, dtype='<f8')   # 8-byte aligned storage
+        self._u8 = self._f64.view(np.uint8)
+        for (a, b), (_, tpl) in zip(self._slices, templates):
+            self._u8[a:b] = np.frombuffer(bytes(tpl._buf), dtype=np.uint8)
+        self._view = memoryview(self._u8)
         self._double_idx = np.concatenate(
             [tpl._double_idx + a for (a, _), (_, tpl) in zip(self._slices, templates)], axis=0)
         self._stamp_idx = np.concatenate(
             [tpl._stamp_idx + a for (a, _), (_, tpl) in zip(self._slices, templates)], axis=0)
         self.size = self._double_idx.shape[0]
+        first = self._double_idx[:, 0]
+        sec, nsec = self._stamp_idx[:, 0], self._stamp_idx[:, 4]
+        self._aligned = bool((first % 8 == 0).all() and (sec % 4 == 0).all()
+                             and (nsec % 4 == 0).all())
+        if self._aligned:
+            self._f64_idx = first // 8
+            self._u32 = self._f64.view('<u4')
+            self._sec_idx, self._nsec_idx = sec // 4, nsec // 4
 
     def fill(self, values: np.ndarray, sec: int, nanosec: int) -> list:
         """``[(topic, bytes)]`` of every template filled with ``values`` (size,) and the stamp."""
-        u8 = self._u8
-        u8[self._double_idx] = np.ascontiguousarray(values, dtype='<f8').view(
-            np.uint8).reshape(self.size, 8)
-        if self._stamp_idx.shape[0]:
-            u8[self._stamp_idx] = np.frombuffer(struct.pack('<iI', sec, nanosec),
-                                                dtype=np.uint8)
+        if self._aligned:
+            self._f64[self._f64_idx] = values
+            if sec >= 0:                     # int32 sec as its uint32 bit pattern
+                u32 = self._u32
+                u32[self._sec_idx] = sec
+                u32[self._nsec_idx] = nanosec
+            else:
+                self._fill_stamps(sec, nanosec)
+        else:
+            self._u8[self._double_idx] = np.ascontiguousarray(values, dtype='<f8').view(
+                np.uint8).reshape(self.size, 8)
+            self._fill_stamps(sec, nanosec)
         view = self._view
         return [(topic, bytes(view[a:b])) for topic, (a, b) in zip(self.topics, self._slices)]
+
+    def _fill_stamps(self, sec, nanosec):
+        if self._stamp_idx.shape[0]:
+            self._u8[self._stamp_idx] = np.frombuffer(struct.pack('<iI', sec, nanosec),
+                                                      dtype=np.uint8)
 
 
 def _paths_for(msg):
@@ -237,12 +311,15 @@ class StateSerializer:
         self.odom_frame = odom_frame
         self.base_frame = base_frame
         self.link_tree = link_tree
+        self._links = (LinkTransforms(link_tree) if link_tree is not None
+                       and len(link_tree.children) else None)
         self.include_tf = rm.TF_AVAILABLE if include_tf is None else bool(include_tf)
         self.sensors = sensors
         self._log = log
         self._state = None            # _TemplateSet of the state topics, once built
         self._state_broken = False
         self._layout = None           # (wheel names, joint count) the templates are for
+        self._wheel_block = None      # (nw, 9) wrench, slip, skid, sinkage per wheel
         self._sensor_templates: dict = {}
 
     def _warn(self, text):
@@ -339,11 +416,13 @@ class StateSerializer:
         elif layout != self._layout:
             return None
         # the same operations as ros_messages.odometry_message / base_twist_in_base_frame
-        qn = q / np.linalg.norm(q)
-        rot = quat_to_matrix(qn)
-        parts = [p, qn, rot.T @ v, rot.T @ w, jp, jv, je,
-                 np.concatenate([wrenches, slip[:, None], skid[:, None], sink[:, None]],
-                                axis=1).ravel()]
+        qn, rot = unit_rotation(q)
+        nwb = self._wheel_block
+        if nwb is None or nwb.shape[0] != nw:
+            self._wheel_block = nwb = np.empty((nw, 9))
+        nwb[:, :6] = wrenches
+        nwb[:, 6], nwb[:, 7], nwb[:, 8] = slip, skid, sink
+        parts = [p, qn, rot.T @ v, rot.T @ w, jp, jv, je, nwb.ravel()]
         if self.include_tf:
             tf = self._tf_values(p, qn, points, frames, jp)
             if tf is None:
@@ -354,13 +433,10 @@ class StateSerializer:
     def _tf_values(self, p, qn, points, frames, jp):
         """(n_transforms * 7,) translation xyz + rotation xyzw of every /tf transform, in order
         (None when the joint positions do not fit the link tree)."""
-        tree = self.link_tree
-        if tree is not None and len(tree.children):
-            from terrasim_ros.core.link_frames import movable_transforms
-            try:
-                rot, xyz = movable_transforms(tree, jp)
-            except ValueError:
+        if self._links is not None:
+            if jp.shape != (len(self.link_tree.joints),):
                 return None
+            rot, xyz = self._links(jp)          # jp is finite (checked above)
             points = np.concatenate([points, xyz], axis=0)
             frames = np.concatenate([frames, rot], axis=0)
         out = np.empty((1 + points.shape[0], 7))
@@ -380,8 +456,8 @@ class StateSerializer:
         if tpl is None:
             ref = reference()
             try:
-                tpl = CdrTemplate(ref, doubles(ref), [('header', 'stamp')])
-                data = tpl.fill(values, sec, nsec)
+                tpl = _TemplateSet([(topic, CdrTemplate(ref, doubles(ref), [('header', 'stamp')]))])
+                data = tpl.fill(values, sec, nsec)[0][1]
                 if deserialize_message(data, type(ref)) != ref:
                     raise TemplateError('the filled template differs from the reference message')
             except (TemplateError, ValueError, TypeError, AttributeError, IndexError) as exc:
@@ -390,7 +466,7 @@ class StateSerializer:
                 return ref
             self._sensor_templates[topic] = tpl
             return data
-        return tpl.fill(values, sec, nsec)
+        return tpl.fill(values, sec, nsec)[0][1]
 
     def _sensor_messages(self, snapshot) -> list:
         imu_sample, odom_sample = self.sensors.samples(snapshot)

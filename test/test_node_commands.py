@@ -136,3 +136,16 @@ def test_mux_is_safe_under_concurrent_submitters():
         t.join()
     assert mux.accepted == 2 * n
     assert mux.last.values[0] == n - 1
+
+
+def test_qos_mismatch_warns_once_per_best_effort_publisher():
+    from terrasim_ros.node_commands import qos_mismatch_warnings
+    seen = set()
+    pubs = [('/', 'teleop', True), ('/', 'planner', False), ('/ns', 'joy', True)]
+    out = qos_mismatch_warnings('/cmd_vel', True, pubs, seen)
+    assert len(out) == 2 and 'teleop' in out[0] and '/ns/joy' in out[1]
+    assert 'BEST_EFFORT' in out[0] and 'RELIABLE' in out[0]
+    assert qos_mismatch_warnings('/cmd_vel', True, pubs, seen) == []          # once
+    assert len(qos_mismatch_warnings('/wheel_velocity_controller/commands', True, pubs,
+                                     seen)) == 2                             # per topic
+    assert qos_mismatch_warnings('/x', False, pubs, set()) == []     # best effort hears all

@@ -125,3 +125,26 @@ def test_state_serializer_raises_the_reference_error_on_a_non_finite_snapshot():
     bad = dataclasses.replace(sim.snapshot(), slip=slip)
     with pytest.raises(rm.SnapshotError, match='slip'):
         fast.messages(bad)
+
+
+@pytest.mark.parametrize('rover', ['el_dorado_ii', 'rocker_bogie_6w'])
+def test_link_transforms_are_the_core_function_bit_for_bit(rover):
+    import dataclasses
+    tree = link_tree(load_rover(rover))
+    rng = np.random.default_rng(3)
+    # and the same tree with oblique axes (the shipped rovers' are along y: many exact zeros)
+    axes = rng.normal(size=(len(tree.joints), 3))
+    oblique = dataclasses.replace(tree, axis=axes / np.linalg.norm(axes, axis=1)[:, None])
+    for t in (tree, oblique):
+        _check_link_transforms(t, rng)
+
+
+def _check_link_transforms(tree, rng):
+    from terrasim_ros.core.link_frames import movable_transforms
+    from terrasim_ros.node_serialized import LinkTransforms
+    fast = LinkTransforms(tree)
+    for q in list(rng.uniform(-7.0, 7.0, size=(200, len(tree.joints)))) + \
+            [np.zeros(len(tree.joints)), np.full(len(tree.joints), np.pi)]:
+        rot, xyz = movable_transforms(tree, q)
+        got_rot, got_xyz = fast(q)
+        assert np.array_equal(got_rot, rot) and np.array_equal(got_xyz, xyz)

@@ -146,3 +146,42 @@ def test_sensor_section_of_the_rover_yaml(tmp_path):
     bad.write_text('sensors: {imu: {nois: 1}}\n')
     with pytest.raises(SensorFileError, match='unknown'):
         load_sensor_specs(bad)
+
+
+@pytest.mark.parametrize('rover', ['el_dorado_ii', 'rocker_bogie_6w'])
+def test_odometry_twist_is_the_least_squares_fit_and_the_imu_the_specific_force(rover):
+    """The twist fit (a cached pseudo-inverse, issue 10) is numpy's lstsq of the
+    rolling-speed equations to rounding, on a drive with steering changes; the
+    IMU's true specific force is specific_force() of the same velocity change, bit for bit."""
+    model = load_rover(rover)
+    sim = engine.Simulator(model, load_soil('toyoura_flat'), terrain_from_spec('random:0'))
+    odo = WheelOdometry(model)
+    imu = Imu(gravity=engine.GRAVITY)
+    xy = np.asarray(model.wheel_position_nominal, float)[:, :2]
+    names = list(model.joint_names)
+    steer_of = np.asarray(model.wheel_steering_index, int)
+    steer_joint = [names.index(s.joint) for s in model.steering]
+    sim.set_body_twist(0.3, 0.2)
+    prev, checked = None, 0
+    for k, snap in enumerate(run(sim, 3.0)):
+        if k == 50 and model.steering:
+            sim.set_steering(np.full(len(model.steering), 0.3))
+        rates = np.random.default_rng(k).normal(size=len(model.wheels))
+        q = np.asarray(snap.joint_positions, float)
+        delta = np.array([q[steer_joint[j]] if j >= 0 else 0.0 for j in steer_of])
+        a = np.stack([np.cos(delta), np.sin(delta),
+                      xy[:, 0] * np.sin(delta) - xy[:, 1] * np.cos(delta)], axis=1)
+        u = rates * np.asarray(model.wheel_radius, float)
+        ref = np.linalg.lstsq(a, u, rcond=1e-9)[0]
+        assert np.allclose(odo._twist(rates, snap), ref, rtol=1e-12, atol=1e-14 * np.abs(u).max())
+        sample = imu.update(snap)
+        if sample is not None:
+            accel = (np.asarray(snap.base_linear_velocity) -
+                     np.asarray(prev.base_linear_velocity)) / (snap.time - prev.time)
+            assert np.array_equal(sample.true_linear_acceleration,
+                                  specific_force(snap.base_quaternion, accel, engine.GRAVITY))
+            checked += 1
+        prev = snap
+    assert checked > 100
+    if model.steering:
+        assert np.any(np.abs(delta) > 0.1)          # the fit saw the steered layout

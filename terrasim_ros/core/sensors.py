@@ -56,7 +56,8 @@ import yaml
 from terrasim_ros.core.spatial import quat_to_matrix
 
 __all__ = ['ImuSpec', 'EncoderSpec', 'ImuSample', 'OdometrySample', 'Imu', 'WheelOdometry',
-           'load_sensor_specs', 'specific_force', 'SensorFileError', 'UNOBSERVED',
+           'load_sensor_specs', 'specific_force', 'unit_rotation', 'SensorFileError',
+           'UNOBSERVED',
            'IMU_DEFAULTS', 'ENCODER_DEFAULTS']
 
 #: Variance given to what planar odometry does not observe (z, roll, pitch).
@@ -237,8 +238,7 @@ class Imu:
         self._last = (t, v)
         # mean acceleration since the previous sample (a delta-velocity IMU)
         accel = (v - last[1]) / (t - last[0])
-        q = np.asarray(snapshot.base_quaternion, float)
-        rot = quat_to_matrix(q / np.linalg.norm(q))
+        rot = unit_rotation(np.asarray(snapshot.base_quaternion, float))[1]
         # white noise over the bandwidth of this sample interval (1 / (2 dt))
         self._set_sigmas(0.5 / (t - last[0]))
         f_true = rot.T @ (accel - self.gravity)
@@ -246,9 +246,35 @@ class Imu:
         f = f_true + self.accel_bias + self._rng.normal(0.0, self.accel_sigma, 3)
         w = w_true + self.gyro_bias + self._rng.normal(0.0, self.gyro_sigma, 3)
         # Covariance: white noise plus the (unknown to the user) bias spread.
-        ca = np.eye(3) * (self.accel_sigma ** 2 + self.spec.accel_bias ** 2)
-        cg = np.eye(3) * (self.gyro_sigma ** 2 + self.spec.gyro_bias ** 2)
+        ca = _diagonal3(self.accel_sigma ** 2 + self.spec.accel_bias ** 2)
+        cg = _diagonal3(self.gyro_sigma ** 2 + self.spec.gyro_bias ** 2)
         return ImuSample(t, f, w, ca, cg, f_true, w_true)
+
+
+def unit_rotation(q: np.ndarray) -> tuple:
+    """``(qn, quat_to_matrix(qn))`` with ``qn = q / np.linalg.norm(q)``: the unit quaternion (4,)
+    and its rotation matrix (3, 3) of one quaternion (4,) xyzw, bit for bit, the matrix's
+    arithmetic on Python floats (without numpy's per-element overhead)."""
+    qn = q / math.sqrt(q.dot(q))         # np.linalg.norm of a vector: sqrt(x.dot(x))
+    x, y, z, w = qn.tolist()
+    return qn, np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+_DIAGONALS: dict = {}
+
+
+def _diagonal3(value: float) -> np.ndarray:
+    """``np.eye(3) * value``, read-only, shared between the samples with the same value."""
+    out = _DIAGONALS.get(value)
+    if out is None:
+        if len(_DIAGONALS) > 64:
+            _DIAGONALS.clear()
+        out = np.eye(3) * value
+        out.flags.writeable = False
+        _DIAGONALS[value] = out
+    return out
 
 
 @dataclass(frozen=True)
@@ -279,6 +305,10 @@ class WheelOdometry:
         ys = self._xy[:, 1]
         self._track = float(ys.max() - ys.min()) if len(ys) > 1 else 1.0
         self._count = 2.0 * math.pi / int(spec.counts_per_revolution)
+        self._mean_radius = float(np.mean(self._radius))
+        self._steered = self._steer_of >= 0
+        self._steer_rows = np.asarray(self._steer_joint, int)[self._steer_of[self._steered]]
+        self._fit = (None, None)           # (steering angles key, pseudo-inverse (3, nw))
         self._due = _Decimator(spec.rate)
         self.reset()
 
@@ -295,19 +325,24 @@ class WheelOdometry:
         return np.floor(q / self._count) * self._count
 
     def _twist(self, rates, snapshot):
-        """Least-squares (v_x, v_y, w_z) from the wheels' rolling speeds (nw,) along their headings."""
-        q = np.asarray(snapshot.joint_positions, float)
+        """Least-squares (v_x, v_y, w_z) from the wheels' rolling speeds (nw,) along their headings.
+
+        The minimum-norm least-squares solution, as ``np.linalg.lstsq(a, u,
+        rcond=1e-9)`` gives it (singular values below 1e-9 of the largest
+        dropped), through the pseudo-inverse of ``a``, which depends only on
+        the steering angles: computed again only when they change (never for
+        a skid-steer rover).  Equal to lstsq's to rounding (test_sensors.py)."""
         delta = np.zeros(len(rates))
-        steered = self._steer_of >= 0
-        if np.any(steered):
-            delta[steered] = q[np.asarray(self._steer_joint)[self._steer_of[steered]]]
-        u = rates * self._radius
-        c, s = np.cos(delta), np.sin(delta)
-        x, y = self._xy[:, 0], self._xy[:, 1]
-        # u_i = (v_x - w y_i) c_i + (v_y + w x_i) s_i
-        a = np.stack([c, s, x * s - y * c], axis=1)
-        sol, *_ = np.linalg.lstsq(a, u, rcond=1e-9)
-        return sol
+        if self._steer_rows.size:
+            delta[self._steered] = np.asarray(snapshot.joint_positions, float)[self._steer_rows]
+        key = delta.tobytes()
+        if self._fit[0] != key:
+            c, s = np.cos(delta), np.sin(delta)
+            x, y = self._xy[:, 0], self._xy[:, 1]
+            # u_i = (v_x - w y_i) c_i + (v_y + w x_i) s_i
+            a = np.stack([c, s, x * s - y * c], axis=1)
+            self._fit = (key, np.linalg.pinv(a, rcond=1e-9))
+        return self._fit[1] @ (rates * self._radius)
 
     def update(self, snapshot) -> Optional[OdometrySample]:
         """Feed the next snapshot; returns a sample when one is due."""
@@ -331,14 +366,14 @@ class WheelOdometry:
         dt = t - t0
         self._last = (t, angles)
         rates = (angles - a0) / dt
-        vx, vy, wz = (float(v) for v in self._twist(rates, snapshot))
+        vx, vy, wz = self._twist(rates, snapshot).tolist()
         x, y, yaw = self.pose
         mid = yaw + 0.5 * wz * dt
         cm, sm = math.cos(mid), math.sin(mid)
         self.pose = np.array([x + (vx * cm - vy * sm) * dt, y + (vx * sm + vy * cm) * dt,
                               math.atan2(math.sin(yaw + wz * dt), math.cos(yaw + wz * dt))])
         # 1-sigma of the twist: slip/skid fractions plus one encoder count per sample.
-        quant = self._count * float(np.mean(self._radius)) / dt / math.sqrt(12.0)
+        quant = self._count * self._mean_radius / dt / math.sqrt(12.0)
         speed = math.hypot(vx, vy)
         s_v = self.spec.slip_std * speed + quant
         s_w = self.spec.skid_std * abs(wz) + 2.0 * s_v / self._track
@@ -352,12 +387,13 @@ class WheelOdometry:
         lateral += heading * speed * dt
         self._sigmas = (along, lateral, heading)
         rot = np.array([[cm, -sm], [sm, cm]])
-        self.cov = np.zeros((3, 3))
-        self.cov[:2, :2] = rot @ np.diag([along ** 2, lateral ** 2]) @ rot.T
-        self.cov[2, 2] = heading ** 2
-        pose_cov = np.diag([0.0, 0.0, UNOBSERVED, UNOBSERVED, UNOBSERVED, 0.0])
-        idx = [0, 1, 5]
-        pose_cov[np.ix_(idx, idx)] = self.cov
-        twist_cov = np.diag([s_v ** 2, s_v ** 2, UNOBSERVED, UNOBSERVED, UNOBSERVED, s_w ** 2])
-        return OdometrySample(t, tuple(float(v) for v in self.pose), (vx, vy, wz), pose_cov,
-                              twist_cov)
+        (c00, c01), (c10, c11) = (rot @ np.diag([along ** 2, lateral ** 2]) @ rot.T).tolist()
+        h2 = heading ** 2
+        self.cov = np.array([[c00, c01, 0.0], [c10, c11, 0.0], [0.0, 0.0, h2]])
+        u = UNOBSERVED
+        # ROS order (x, y, z, roll, pitch, yaw); the planar (x, y, yaw) block is self.cov
+        pose_cov = np.array([[c00, c01, 0.0, 0.0, 0.0, 0.0], [c10, c11, 0.0, 0.0, 0.0, 0.0],
+                             [0.0, 0.0, u, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, u, 0.0, 0.0],
+                             [0.0, 0.0, 0.0, 0.0, u, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, h2]])
+        twist_cov = np.diag([s_v ** 2, s_v ** 2, u, u, u, s_w ** 2])
+        return OdometrySample(t, tuple(self.pose.tolist()), (vx, vy, wz), pose_cov, twist_cov)
