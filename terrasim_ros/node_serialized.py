@@ -142,13 +142,27 @@ def matrices_to_quats(m: np.ndarray) -> np.ndarray:
     """
     m = np.asarray(m, dtype=float)
     rows = []
-    for k, ((m00, m01, m02), (m10, m11, m12), (m20, m21, m22)) in enumerate(m.tolist()):
+    for k, r in enumerate(m.tolist()):
+        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = r
         trace = m00 + m11 + m22
         if trace > 0.0:
             s = 2.0 * math.sqrt(trace + 1.0)
             rows.append(((m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s))
-        else:                        # rare: the other branches, as the core function
+            continue
+        # the branch of the largest diagonal term (np.argmax: the first of equals)
+        diag = [m00, m11, m22]
+        i = diag.index(max(diag))
+        j, n = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(max(1.0 + r[i][i] - r[j][j] - r[n][n], 0.0))
+        if not s > 0.0:              # not a rotation: numpy's division semantics
             rows.append(tuple(matrix_to_quat_unnormalised(m[k]).tolist()))
+            continue
+        q = [0.0, 0.0, 0.0, 0.0]
+        q[i] = 0.25 * s
+        q[j] = (r[j][i] + r[i][j]) / s
+        q[n] = (r[n][i] + r[i][n]) / s
+        q[3] = (r[n][j] - r[j][n]) / s
+        rows.append(q)
     out = np.array(rows, dtype=float).reshape(-1, 4)
     out /= np.sqrt((out[:, None, :] @ out[:, :, None])[:, 0, 0])[:, None]
     neg = out[:, 3] < 0
