@@ -282,10 +282,25 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
                                      link_tf=bool(self._param('publish_link_tf')),
                                      extra=self._sensors.topics())
         self._pubs = {}
+        # Per VOLATILE topic: is a subscription matched?  DDS drops a sample no
+        # subscription is matched to, so the physics thread writes only those
+        # (a DataWriter write is ~15 us per topic and tick, the handle's
+        # context and a count query ~14 us more).  Kept by the publishers'
+        # matched events, and recounted once a second (_refresh_heard).
+        from rclpy.event_handler import PublisherEventCallbacks
+        from rclpy.qos import DurabilityPolicy
+        self._heard = {}
         for spec in self._table:
             if spec.direction == 'out':
+                qos = spec.rclpy_qos()
+                events = None
+                if qos.durability == DurabilityPolicy.VOLATILE:
+                    self._heard[spec.name] = False
+                    events = PublisherEventCallbacks(
+                        matched=lambda info, name=spec.name: self._heard.__setitem__(
+                            name, info.current_count > 0))
                 self._pubs[spec.name] = self.create_publisher(
-                    spec.msg_class, spec.name, spec.rclpy_qos())
+                    spec.msg_class, spec.name, qos, event_callbacks=events)
         self._in_qos = {spec.name: spec.rclpy_qos() for spec in self._table
                         if spec.direction == 'in'}
         self._diag_pub = self._pubs[rm.DIAGNOSTICS]
@@ -433,8 +448,10 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
             snap = dataclasses.replace(snap, time=self._time_offset + float(snap.time))
         t = float(snap.time)
         out = self._serializer.messages(snap)      # (topic, CDR bytes) (node_serialized.py)
-        pubs = self._pubs
+        pubs, heard = self._pubs, self._heard
         for topic, msg in out:
+            if not heard.get(topic, True):       # VOLATILE, no subscription matched
+                continue
             pub = pubs[topic]
             if type(msg) is bytes:               # Publisher.publish(bytes) without its checks
                 handle = pub.handle
@@ -449,6 +466,12 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
         return snap
 
     # ------------------------------------------------------------------ recording
+    def _refresh_heard(self):
+        """Recount the subscriptions of every VOLATILE topic (once a second, physics
+        thread): the matched events keep ``_heard``; this bounds a missed one to 1 s."""
+        for topic in self._heard:
+            self._heard[topic] = self._pubs[topic].get_subscription_count() > 0
+
     def _start_recording(self, root=None) -> Path:
         """Start a bag under ``root`` (default: record_dir); RecordingError when it cannot."""
         root = self._param('record_dir') if root is None else root

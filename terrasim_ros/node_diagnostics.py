@@ -97,6 +97,7 @@ class DiagnosticsMixin:
                 arr.status.append(w)
         arr.header.stamp = self._rm.stamp(self._sim_time)
         self._diag_pub.publish(arr)
+        self._refresh_heard()
         rec.write(self._rm.DIAGNOSTICS, arr, self._sim_time)
         self._stats = LoopStats(now, self._sim_time)
         self._stats.paused = stats.paused
