@@ -19,6 +19,11 @@ factor 1 (ROS publishing, pacing, commands, executor) is printed as the node's
 CPU minus the bare engine's CPU time for the same simulated time, so the node's
 part can be judged apart from the engine's speed.
 
+The node writes a VOLATILE state topic only while a subscription is matched
+(DDS would drop the sample anyway); by default only ``/clock`` is subscribed
+(the probe).  ``--subscribe-all`` subscribes (raw, in the probe) to every
+state topic, the node's cost when everything is listened to.
+
 Needs local-only DDS in the environment (``make bench`` sets it).  The last
 line is exactly ``node cpu_percent_at_rtf1=<x> max_rtf=<y>``.  If the
 simulation stopped, or the achieved real-time factor at real_time_factor 1 is
@@ -62,10 +67,30 @@ def _engine(seconds: float) -> tuple:
     return dsim / (time.perf_counter() - t0), (time.thread_time() - c0) / dsim
 
 
+def _subscribe_all(probe) -> None:
+    """Raw subscriptions (no deserialization) in the probe to every per-tick state topic."""
+    from terrasim_ros import ros_messages as rm
+    from terrasim_ros.core.rover import load_rover
+    from terrasim_ros.sensor_messages import SensorSuite
+    model = load_rover('el_dorado_ii')
+    n = 0
+    for spec in rm.topic_table([w.name for w in model.wheels],
+                               extra=SensorSuite(model).topics()):
+        if spec.direction == 'out' and spec.qos['durability'] == 'volatile' \
+                and spec.name not in (rm.CLOCK, rm.DIAGNOSTICS):
+            probe.node.create_subscription(spec.msg_class, spec.name, lambda _: None,
+                                           spec.rclpy_qos(), raw=True)
+            n += 1
+    print(f'subscribed (raw) to {n} state topics besides /clock', flush=True)
+    time.sleep(2.0)                             # discovery and matching
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--seconds', type=float, default=20.0,
                         help='wall seconds at real-time factor 1 (default 20)')
+    parser.add_argument('--subscribe-all', action='store_true',
+                        help='subscribe to every state topic, not only /clock')
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     from geometry_msgs.msg import Twist
@@ -81,6 +106,8 @@ def main(argv=None) -> int:
     probe = Probe('terrasim_bench_probe')
     try:
         wait_ready(probe, proc, timeout=120)
+        if args.subscribe_all:
+            _subscribe_all(probe)
         pub = probe.publisher('/cmd_vel', Twist)
         cmd = Twist()
         cmd.linear.x = 0.2
