@@ -236,12 +236,15 @@ class Imu:
         if not self._due.due(t):
             return None
         self._last = (t, v)
-        # mean acceleration since the previous sample (a delta-velocity IMU)
-        accel = (v - last[1]) / (t - last[0])
+        # mean acceleration since the previous sample (a delta-velocity IMU), minus
+        # gravity: (v - v_last) / dt - g element by element, on Python floats
+        dt = t - last[0]
+        accel = np.array([(a - b) / dt - g for a, b, g in
+                          zip(v.tolist(), last[1].tolist(), self.gravity.tolist())])
         rot = unit_rotation(np.asarray(snapshot.base_quaternion, float))[1]
         # white noise over the bandwidth of this sample interval (1 / (2 dt))
-        self._set_sigmas(0.5 / (t - last[0]))
-        f_true = rot.T @ (accel - self.gravity)
+        self._set_sigmas(0.5 / dt)
+        f_true = rot.T @ accel
         w_true = rot.T @ np.asarray(snapshot.base_angular_velocity, float)
         f = f_true + self.accel_bias + self._rng.normal(0.0, self.accel_sigma, 3)
         w = w_true + self.gyro_bias + self._rng.normal(0.0, self.gyro_sigma, 3)
@@ -332,6 +335,8 @@ class WheelOdometry:
         dropped), through the pseudo-inverse of ``a``, which depends only on
         the steering angles: computed again only when they change (never for
         a skid-steer rover).  Equal to lstsq's to rounding (test_sensors.py)."""
+        if not self._steer_rows.size and self._fit[0] is not None:
+            return self._fit[1] @ (rates * self._radius)      # skid steer: a fixed fit
         delta = np.zeros(len(rates))
         if self._steer_rows.size:
             delta[self._steered] = np.asarray(snapshot.joint_positions, float)[self._steer_rows]
@@ -367,7 +372,7 @@ class WheelOdometry:
         self._last = (t, angles)
         rates = (angles - a0) / dt
         vx, vy, wz = self._twist(rates, snapshot).tolist()
-        x, y, yaw = self.pose
+        x, y, yaw = self.pose.tolist()
         mid = yaw + 0.5 * wz * dt
         cm, sm = math.cos(mid), math.sin(mid)
         self.pose = np.array([x + (vx * cm - vy * sm) * dt, y + (vx * sm + vy * cm) * dt,
