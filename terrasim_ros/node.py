@@ -287,7 +287,7 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
         # (a DataWriter write is ~15 us per topic and tick, the handle's
         # context and a count query ~14 us more).  Kept by the publishers'
         # matched events, and recounted once a second (_refresh_heard).
-        from rclpy.event_handler import PublisherEventCallbacks
+        from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
         from rclpy.qos import DurabilityPolicy
         self._heard = {}
         for spec in self._table:
@@ -299,8 +299,13 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
                     events = PublisherEventCallbacks(
                         matched=lambda info, name=spec.name: self._heard.__setitem__(
                             name, info.current_count > 0))
-                self._pubs[spec.name] = self.create_publisher(
-                    spec.msg_class, spec.name, qos, event_callbacks=events)
+                try:
+                    self._pubs[spec.name] = self.create_publisher(
+                        spec.msg_class, spec.name, qos, event_callbacks=events)
+                except UnsupportedEventTypeError:    # an RMW without matched events
+                    del self._heard[spec.name]       # written every tick
+                    self._pubs[spec.name] = self.create_publisher(
+                        spec.msg_class, spec.name, qos)
         self._in_qos = {spec.name: spec.rclpy_qos() for spec in self._table
                         if spec.direction == 'in'}
         self._diag_pub = self._pubs[rm.DIAGNOSTICS]
