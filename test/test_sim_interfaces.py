@@ -4,6 +4,7 @@ Each service with its result codes for good and bad requests.  Waits are in
 simulated time or on responses; nothing asserts on wall-clock durations.
 """
 import math
+import time
 
 import pytest
 
@@ -100,9 +101,13 @@ def test_step_simulation_only_when_paused(sim):
         t0 = sim_now(probe)
         res = probe.call(StepSimulation, 'step_simulation', StepSimulation.Request(steps=40))
         assert res.result.result == OK, res.result.error_message
-        probe.wait_for(lambda: sim_now(probe) > t0, 10, 'clock after the steps')
         from test_node import PHYSICS_RATE
-        assert sim_now(probe) == pytest.approx(t0 + 40 / PHYSICS_RATE, abs=1e-6)
+        # the 40 steps are 10 publish periods, each with its /clock; /clock is another
+        # DDS writer than the service reply, so the last one may arrive after the reply
+        expected = t0 + 40 / PHYSICS_RATE
+        probe.wait_for(lambda: sim_now(probe) >= expected - 1e-6, 10, 'clock after the steps')
+        time.sleep(0.2)                            # paused: no period beyond the 40 steps
+        assert sim_now(probe) == pytest.approx(expected, abs=1e-6)
         res = probe.call(StepSimulation, 'step_simulation', StepSimulation.Request(steps=0))
         assert res.result.result == Result.RESULT_OPERATION_FAILED
     finally:
