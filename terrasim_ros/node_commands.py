@@ -2,7 +2,8 @@
 
 The node receives commands from three topics (``cmd_vel``,
 ``wheel_velocity_controller/commands``, ``steering_position_controller/commands``)
-on executor threads and applies them in its physics thread at step boundaries.
+in its physics thread (taken at the start of each publish period,
+:mod:`terrasim_ros.node_polled`) and applies them there at step boundaries.
 This module holds the logic in between, as plain Python so it is tested
 without rclpy:
 
