@@ -5,13 +5,14 @@ A thin rclpy shell around :class:`terrasim_ros.core.engine.Simulator`:
 - a dedicated **physics thread** steps the engine at ``physics_rate`` (Hz),
   paced on the steady clock to ``real_time_factor`` (0 = as fast as possible),
   in one ``Simulator.step(n)`` call per publish period of
-  ``n = physics_rate / publish_rate`` steps; it applies the newest command at
-  the start of each period and publishes after it, stamped with simulation
-  time (serialized once, :mod:`terrasim_ros.node_serialized`);
-- subscriptions and services run in a ``MultiThreadedExecutor`` (commands in
-  one mutually exclusive callback group, services in a reentrant one), so the
-  node answers while the physics runs, and slow work (reading a DEM, building
-  the terrain mesh) happens outside the physics thread;
+  ``n = physics_rate / publish_rate`` steps; at the start of each period it
+  takes the command messages that arrived (:mod:`terrasim_ros.node_polled`),
+  applies the newest command, and publishes after the period, stamped with
+  simulation time (serialized once, :mod:`terrasim_ros.node_serialized`);
+- services, parameters and timers run in a ``MultiThreadedExecutor``
+  (services in a reentrant callback group), so the node answers while the
+  physics runs, and slow work (reading a DEM, building the terrain mesh)
+  happens outside the physics thread;
 - recording writes everything published plus every command received to a
   rosbag2 MCAP bag (:mod:`terrasim_ros.rosbag`).
 
@@ -281,10 +282,30 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
                                      link_tf=bool(self._param('publish_link_tf')),
                                      extra=self._sensors.topics())
         self._pubs = {}
+        # Per VOLATILE topic: is a subscription matched?  DDS drops a sample no
+        # subscription is matched to, so the physics thread writes only those
+        # (a DataWriter write is ~15 us per topic and tick, the handle's
+        # context and a count query ~14 us more).  Kept by the publishers'
+        # matched events, and recounted once a second (_refresh_heard).
+        from rclpy.event_handler import PublisherEventCallbacks, UnsupportedEventTypeError
+        from rclpy.qos import DurabilityPolicy
+        self._heard = {}
         for spec in self._table:
             if spec.direction == 'out':
-                self._pubs[spec.name] = self.create_publisher(
-                    spec.msg_class, spec.name, spec.rclpy_qos())
+                qos = spec.rclpy_qos()
+                events = None
+                if qos.durability == DurabilityPolicy.VOLATILE:
+                    self._heard[spec.name] = False
+                    events = PublisherEventCallbacks(
+                        matched=lambda info, name=spec.name: self._heard.__setitem__(
+                            name, info.current_count > 0))
+                try:
+                    self._pubs[spec.name] = self.create_publisher(
+                        spec.msg_class, spec.name, qos, event_callbacks=events)
+                except UnsupportedEventTypeError:    # an RMW without matched events
+                    del self._heard[spec.name]       # written every tick
+                    self._pubs[spec.name] = self.create_publisher(
+                        spec.msg_class, spec.name, qos)
         self._in_qos = {spec.name: spec.rclpy_qos() for spec in self._table
                         if spec.direction == 'in'}
         self._diag_pub = self._pubs[rm.DIAGNOSTICS]
@@ -298,22 +319,22 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
         return [w.name for w in self._model.wheels]
 
     def _create_subscriptions(self, stamped: bool):
-        group = MutuallyExclusiveCallbackGroup()
+        # Taken by the physics thread at the start of each period, not by the
+        # executor (node_polled.py: executor wake-ups cost ~3.5 ms each message).
+        from terrasim_ros.node_polled import PolledSubscriptions
+        self._commands = polled = PolledSubscriptions()
         qos = self._in_qos
         log = self._log
         if stamped:
-            self.create_subscription(TwistStamped, CMD_VEL,
-                                     guarded(self._on_twist_stamped, log, CMD_VEL),
-                                     qos[CMD_VEL], callback_group=group)
+            polled.add(self, TwistStamped, CMD_VEL, guarded(self._on_twist_stamped, log, CMD_VEL),
+                       qos[CMD_VEL])
         else:
-            self.create_subscription(Twist, CMD_VEL, guarded(self._on_twist, log, CMD_VEL),
-                                     qos[CMD_VEL], callback_group=group)
-        self.create_subscription(Float64MultiArray, WHEEL_COMMANDS,
-                                 guarded(self._on_wheels, log, WHEEL_COMMANDS),
-                                 qos[WHEEL_COMMANDS], callback_group=group)
-        self.create_subscription(Float64MultiArray, STEERING_COMMANDS,
-                                 guarded(self._on_steering, log, STEERING_COMMANDS),
-                                 qos[STEERING_COMMANDS], callback_group=group)
+            polled.add(self, Twist, CMD_VEL, guarded(self._on_twist, log, CMD_VEL), qos[CMD_VEL])
+        polled.add(self, Float64MultiArray, WHEEL_COMMANDS,
+                   guarded(self._on_wheels, log, WHEEL_COMMANDS), qos[WHEEL_COMMANDS])
+        polled.add(self, Float64MultiArray, STEERING_COMMANDS,
+                   guarded(self._on_steering, log, STEERING_COMMANDS), qos[STEERING_COMMANDS])
+        group = MutuallyExclusiveCallbackGroup()
         # DDS silently ignores a cmd_vel publisher of the other Twist type: say so, once.
         from rclpy.clock import Clock, ClockType
         self._cmd_vel_type = ('geometry_msgs/msg/TwistStamped' if stamped
@@ -323,7 +344,8 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _check_cmd_vel_types(self):
-        from terrasim_ros.node_commands import type_mismatch_warnings
+        from rclpy.qos import ReliabilityPolicy
+        from terrasim_ros.node_commands import qos_mismatch_warnings, type_mismatch_warnings
         topic = self.resolve_topic_name(CMD_VEL)
         infos = self.get_publishers_info_by_topic(topic)
         for text in type_mismatch_warnings(
@@ -331,6 +353,18 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
                 [(i.node_namespace, i.node_name, i.topic_type) for i in infos],
                 self._cmd_vel_warned):
             self.get_logger().warning(text)
+        # what rclpy's default incompatible-QoS event handler said (node_polled.py)
+        for name in (CMD_VEL, WHEEL_COMMANDS, STEERING_COMMANDS):
+            topic = self.resolve_topic_name(name)
+            if name != CMD_VEL:
+                infos = self.get_publishers_info_by_topic(topic)
+            reliable = self._in_qos[name].reliability == ReliabilityPolicy.RELIABLE
+            for text in qos_mismatch_warnings(
+                    topic, reliable,
+                    [(i.node_namespace, i.node_name,
+                      i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT)
+                     for i in infos], self._cmd_vel_warned):
+                self.get_logger().warning(text)
 
     def _create_services(self):
         group = ReentrantCallbackGroup()
@@ -419,9 +453,17 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
             snap = dataclasses.replace(snap, time=self._time_offset + float(snap.time))
         t = float(snap.time)
         out = self._serializer.messages(snap)      # (topic, CDR bytes) (node_serialized.py)
-        pubs = self._pubs
+        pubs, heard = self._pubs, self._heard
         for topic, msg in out:
-            pubs[topic].publish(msg)
+            if not heard.get(topic, True):       # VOLATILE, no subscription matched
+                continue
+            pub = pubs[topic]
+            if type(msg) is bytes:               # Publisher.publish(bytes) without its checks
+                handle = pub.handle
+                with handle:
+                    handle.publish_raw(msg)
+            else:
+                pub.publish(msg)
         rec = self._recorder
         if rec.active:
             for topic, msg in out:
@@ -429,6 +471,12 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
         return snap
 
     # ------------------------------------------------------------------ recording
+    def _refresh_heard(self):
+        """Recount the subscriptions of every VOLATILE topic (once a second, physics
+        thread): the matched events keep ``_heard``; this bounds a missed one to 1 s."""
+        for topic in self._heard:
+            self._heard[topic] = self._pubs[topic].get_subscription_count() > 0
+
     def _start_recording(self, root=None) -> Path:
         """Start a bag under ``root`` (default: record_dir); RecordingError when it cannot."""
         root = self._param('record_dir') if root is None else root
@@ -479,6 +527,7 @@ class SimulatorNode(ServicesMixin, DiagnosticsMixin, Node):
         while not self._stop.is_set():
             try:
                 self._handle_requests()
+                self._commands.poll()            # commands arrived since the last period
                 stepping = self._step_periods > 0
                 halted = self._fault.active
                 if (self._paused and not stepping) or halted:

@@ -2,7 +2,8 @@
 
 The node receives commands from three topics (``cmd_vel``,
 ``wheel_velocity_controller/commands``, ``steering_position_controller/commands``)
-on executor threads and applies them in its physics thread at step boundaries.
+in its physics thread (taken at the start of each publish period,
+:mod:`terrasim_ros.node_polled`) and applies them there at step boundaries.
 This module holds the logic in between, as plain Python so it is tested
 without rclpy:
 
@@ -208,4 +209,27 @@ def type_mismatch_warnings(topic: str, expected: str, publishers, seen: set) -> 
                     ' (or change the publisher)')
         out.append(f'{topic}: {node} publishes {type_name} but this node subscribes '
                    f'{expected}: its messages are not received{hint}')
+    return out
+
+
+def qos_mismatch_warnings(topic: str, reliable: bool, publishers, seen: set) -> list:
+    """Warnings for publishers on ``topic`` that a ``reliable`` subscription never hears (each once).
+
+    ``publishers``: iterable of ``(node_namespace, node_name, best_effort)``
+    (``best_effort``: the publisher offers BEST_EFFORT reliability); a
+    RELIABLE subscription is not matched with a BEST_EFFORT publisher (the
+    only way a VOLATILE, KEEP_LAST subscription can be incompatible).
+    ``seen`` (mutated) holds the publishers already warned about.
+    """
+    out = []
+    if not reliable:
+        return out
+    for ns, name, best_effort in publishers:
+        key = (topic, ns, name)
+        if not best_effort or key in seen:
+            continue
+        seen.add(key)
+        node = (ns.rstrip('/') + '/' + name) if name else '(unknown node)'
+        out.append(f'{topic}: {node} publishes BEST_EFFORT but this node subscribes RELIABLE '
+                   '(incompatible QoS): its messages are not received; publish RELIABLE')
     return out
