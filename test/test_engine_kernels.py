@@ -191,36 +191,40 @@ def test_public_dynamics_fallback_path_gives_the_same_steps(monkeypatch):
 def _active_set_reference(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa, zeta,
                           wheel_dof, tau_w, damp_w, max_speed, max_torque, band, governor, v_new):
     """The active-set re-solve in numpy (np.linalg.solve): grow the set of loading
-    wheels that rise and of motors past their governor line, re-solving each
-    time, until the solution crosses no other kink."""
+    wheels that rise, put each motor on the piece of its governed torque law
+    active at its end-of-step speed, re-solve, until no choice changes."""
     v_new = v_new.copy()
     nw = len(fn)
-    rising, gov = np.zeros(nw, dtype=bool), np.zeros(nw, dtype=bool)
-    tg, dg = np.zeros(nw), np.zeros(nw)
+    rising = np.zeros(nw, dtype=bool)
+    seg = np.zeros(nw, dtype=int)
+    tg, dg = tau_w.copy(), damp_w.copy()
     with np.errstate(divide='ignore', invalid='ignore'):   # wheels off the soil: unused
         ku = kappa * fn / z_eff
         cu = 2.0 * zeta * np.sqrt(ku * mw)
     g = max_torque / (band * max_speed)
-    while True:
+    for _ in range(2 * nw + 2):
         new = loading & ~rising & (nJ @ v_new > 0.0)
-        grown = new.any()
+        changed = new.any()
         rising |= new
         if governor:
             w0, w1 = v[wheel_dof], v_new[wheel_dof]
             t1 = tau_w - damp_w * (w1 - w0)
             tol = 1e-9 * max_torque
-            up = t1 > g * (max_speed - w1) + tol
-            down = ~up & (t1 < -g * (max_speed + w1) - tol)
-            h0, l0 = g * (max_speed - w0), -g * (max_speed + w0)
-            t_new = np.where(up, np.where(h0 >= -max_torque, h0, -max_torque),
-                             np.where(l0 <= max_torque, l0, max_torque))
-            d_new = np.where(up, np.where(h0 >= -max_torque, g, 0.0), np.where(l0 <= max_torque, g, 0.0))
-            hit = ~gov & (up | down) & ((np.abs(t_new - tau_w) > tol) | (np.abs(d_new - damp_w) > 1e-12 * g))
-            tg, dg = np.where(hit, t_new, tg), np.where(hit, d_new, dg)
-            gov |= hit
-            grown = grown or hit.any()
-        if not grown:
-            return v_new, rising, gov
+            hi = np.clip(g * (max_speed - w1), -max_torque, max_torque)
+            lo = np.clip(-g * (max_speed + w1), -max_torque, max_torque)
+            up, down = t1 > hi + tol, t1 < lo - tol
+            down &= ~up
+            up_line, down_line = g * (max_speed - w1) >= -max_torque, -g * (max_speed + w1) <= max_torque
+            piece = np.where(up, np.where(up_line, 1, 2), np.where(down, np.where(down_line, 3, 4), 0))
+            t_new = np.select([piece == 1, piece == 2, piece == 3, piece == 4],
+                              [g * (max_speed - w0), -max_torque, -g * (max_speed + w0), max_torque], tau_w)
+            d_new = np.select([piece == 1, piece == 3, piece == 2, piece == 4], [g, g, 0 * g, 0 * g], damp_w)
+            moved = piece != seg
+            seg = np.where(moved, piece, seg)
+            tg, dg = np.where(moved, t_new, tg), np.where(moved, d_new, dg)
+            changed = changed or moved.any()
+        if not changed:
+            break
         A2, K2 = A.copy(), Kt.copy()
         for k in np.flatnonzero(rising):
             outer = np.outer(nJ[k], nJ[k])
@@ -228,10 +232,11 @@ def _active_set_reference(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, ka
             K2 += dK
             A2 += dt * dt * dK + dt * cu[k] * outer
         rhs = dt * (fgen - dt * (K2 @ v))
-        for k in np.flatnonzero(gov):
+        for k in np.flatnonzero(seg != 0):
             A2[wheel_dof[k], wheel_dof[k]] += dt * (dg[k] - damp_w[k])
             rhs[wheel_dof[k]] += dt * (tg[k] - tau_w[k])
         v_new = v + np.linalg.solve(A2, rhs)
+    return v_new, rising, seg != 0
 
 
 def test_active_set_kernel_matches_py_func_and_numpy(monkeypatch):

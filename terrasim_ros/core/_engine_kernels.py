@@ -488,37 +488,64 @@ def lu_solve(A, b, x):
 
 
 @_jit
+def _governor_segment(tau_w, damp_w, w0, w1, g, ms, tm):
+    """The piece of wheel motor torque law that holds at the end of the step.
+
+    The motor gives ``clip(tau_w - damp_w (w - w0), lo(w), hi(w))`` with the
+    governor limits ``hi(w) = clip(g (ms - w), -tm, tm)``, ``lo(w) = clip(-g (ms
+    + w), -tm, tm)``; at ``w1`` one of five pieces is active: 0 the law of the
+    start of the step (``tau_w``, ``damp_w``), 1 the upper line, 2 the upper
+    limit at ``-tm``, 3 the lower line, 4 the lower limit at ``+tm``.  Returns
+    ``(piece, torque at w0 of its linear form, its damping)``.
+    """
+    tol = 1e-9 * tm
+    t1 = tau_w - damp_w * (w1 - w0)
+    hi = min(max(g * (ms - w1), -tm), tm)
+    lo = min(max(-g * (ms + w1), -tm), tm)
+    if t1 > hi + tol:
+        if g * (ms - w1) >= -tm:
+            return 1, g * (ms - w0), g
+        return 2, -tm, 0.0
+    if t1 < lo - tol:
+        if -g * (ms + w1) <= tm:
+            return 3, -g * (ms + w0), g
+        return 4, tm, 0.0
+    return 0, tau_w, damp_w
+
+
+@_jit
 def active_set_kernel(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa, zeta,
                       wheel_dof, tau_w, damp_w, max_speed, max_torque, band, governor, v_new,
                       rising, ku, cu, gov, tau_gov, d_gov):
-    """The step's two one-sided laws, re-solved until the solution obeys them.
+    """The step's one-sided laws, re-solved until the solution obeys them.
 
     The first solve (implicit_kernel) linearises each law at the start of the
-    step; a step may carry a wheel across the kink of one of them:
+    step; a step may carry a wheel across a kink of one of them:
 
     * plastic soil, loading -> unloading: a wheel evaluated on the loading
       branch (``loading`` (nw,) bool) whose contact point rises after the solve
       (``nJ v_new > 0``) goes on its elastic unloading line: stiffness ``ku =
       kappa F_N / z_eff`` (N/m) along ``nJ`` in place of the loading tangent
-      ``Kw nJ^T``, and damping ``cu = 2 zeta sqrt(ku m_w)`` (N s/m);
-    * motor speed governor (``governor``; not while settling): a wheel whose
-      linearised motor torque ``tau_w - damp_w (w_new - w)`` ends above the
-      governor line ``g (max_speed - w_new)`` (or below ``-g (max_speed +
-      w_new)``), ``g = max_torque / (band max_speed)``, goes on that line for
-      the step (torque ``tau_gov`` at the start of the step, damping ``d_gov =
-      g``; a constant ``-+max_torque`` where the line is past the torque limit
-      at the start): a torque-saturated motor can no longer accelerate its
-      wheel through the governor band and past ``max_speed`` in one step.
+      ``Kw nJ^T``, and damping ``cu = 2 zeta sqrt(ku m_w)`` (N s/m); this set
+      only grows;
+    * the wheel motors' speed governor (``governor``; not while settling): the
+      torque is ``clip(tau_w - damp_w (w - w0), lo(w), hi(w))`` with the
+      governor limits ``hi(w) = clip(g (max_speed - w), -max_torque,
+      max_torque)``, ``lo(w) = clip(-g (max_speed + w), ...)``, ``g =
+      max_torque / (band max_speed)``; each wheel is re-solved on the piece
+      active at its end-of-step speed (:func:`_governor_segment`; ``gov`` set,
+      torque ``tau_gov`` at the start of the step, damping ``d_gov``): a
+      torque-saturated motor, which has no damping in the first solve, can no
+      longer carry its wheel through the governor band past ``max_speed``.
 
-    Repeated while a re-solve puts another wheel across a kink: the sets only
-    grow, so at most ``2 nw`` re-solves.  ``A``, ``Kt`` (nv, nv), ``fgen`` (nv,):
-    the first solve's system, ``v`` (nv,) velocities at the start of the step,
-    ``dt`` (s); ``nJ``, ``Kw`` (nw, nv); ``fn``, ``z_eff``, ``mw`` (nw,);
-    ``wheel_dof`` (nw,) int, ``tau_w`` (N m), ``damp_w`` (N m s/rad),
-    ``max_speed`` (rad/s), ``max_torque`` (N m) (nw,).  Updated: ``v_new``
-    (nv,); written: ``rising``, ``gov`` (nw,) bool and ``ku``, ``cu``,
-    ``tau_gov``, ``d_gov`` (nw,) (0 where not set).  Returns 0, or 1 if a
-    re-solve is singular.
+    Repeated until no choice changes, at most ``2 nw + 2`` solves (the last
+    one is kept).  ``A``, ``Kt`` (nv, nv), ``fgen`` (nv,): the first solve's
+    system, ``v`` (nv,) velocities at the start of the step, ``dt`` (s);
+    ``nJ``, ``Kw`` (nw, nv); ``fn``, ``z_eff``, ``mw`` (nw,); ``wheel_dof``
+    (nw,) int, ``tau_w`` (N m), ``damp_w`` (N m s/rad), ``max_speed`` (rad/s),
+    ``max_torque`` (N m) (nw,).  Updated: ``v_new`` (nv,); written:
+    ``rising``, ``gov`` (nw,) bool and ``ku``, ``cu``, ``tau_gov``, ``d_gov``
+    (nw,).  Returns 0, or 1 if a re-solve is singular.
     """
     nw = nJ.shape[0]
     nv = v.shape[0]
@@ -526,15 +553,16 @@ def active_set_kernel(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa,
     K2 = np.empty((nv, nv))
     rhs = np.empty(nv)
     dv = np.empty(nv)
+    seg = np.zeros(nw, dtype=np.int64)
     for i in range(nw):
         rising[i] = False
         ku[i] = 0.0
         cu[i] = 0.0
         gov[i] = False
-        tau_gov[i] = 0.0
-        d_gov[i] = 0.0
-    for _it in range(2 * nw):
-        grown = False
+        tau_gov[i] = tau_w[i]
+        d_gov[i] = damp_w[i]
+    for _it in range(2 * nw + 2):
+        changed = False
         for i in range(nw):
             if loading[i] and not rising[i]:
                 s = 0.0
@@ -542,47 +570,24 @@ def active_set_kernel(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa,
                     s += nJ[i, p] * v_new[p]
                 if s > 0.0:
                     rising[i] = True
-                    grown = True
+                    changed = True
                     k = kappa * fn[i] / z_eff[i]
                     ku[i] = k
                     cu[i] = 2.0 * zeta * math.sqrt(k * mw[i])
         if governor:
             for i in range(nw):
-                if gov[i]:
-                    continue
                 wd = wheel_dof[i]
-                w0 = v[wd]
-                w1 = v_new[wd]
                 tm = max_torque[i]
                 ms = max_speed[i]
-                g = tm / (band * ms)
-                t1 = tau_w[i] - damp_w[i] * (w1 - w0)
-                tol = 1e-9 * tm
-                tg = 0.0
-                dg = 0.0
-                hit = False
-                if t1 > g * (ms - w1) + tol:
-                    hit = True
-                    h0 = g * (ms - w0)
-                    if h0 >= -tm:
-                        tg = h0
-                        dg = g
-                    else:
-                        tg = -tm
-                elif t1 < -g * (ms + w1) - tol:
-                    hit = True
-                    l0 = -g * (ms + w0)
-                    if l0 <= tm:
-                        tg = l0
-                        dg = g
-                    else:
-                        tg = tm
-                if hit and (abs(tg - tau_w[i]) > tol or abs(dg - damp_w[i]) > 1e-12 * g):
-                    gov[i] = True
-                    grown = True
+                piece, tg, dg = _governor_segment(tau_w[i], damp_w[i], v[wd], v_new[wd],
+                                                  tm / (band * ms), ms, tm)
+                if piece != seg[i]:
+                    seg[i] = piece
+                    changed = True
+                    gov[i] = piece != 0
                     tau_gov[i] = tg
                     d_gov[i] = dg
-        if not grown:
+        if not changed:
             return 0
         for p in range(nv):
             for q in range(nv):
