@@ -14,7 +14,7 @@ import numpy as np
 from terrasim_ros.core import _dynamics_kernels as _dk
 from terrasim_ros.core._numba import HAVE_NUMBA, jit
 
-__all__ = ['HAVE_NUMBA', 'terms_kernel']
+__all__ = ['HAVE_NUMBA', 'terms_kernel', 'terms_into', 'terms_workspace']
 
 _fk = _dk.fk_kernel
 _spatial = _dk.spatial_kernel
@@ -24,19 +24,43 @@ _jac = _dk.jacobian_kernel
 
 
 @jit
+def terms_workspace(nb, nqf, nq, nw):
+    """The arrays :func:`terms_into` writes (and returns views of): a tuple, allocated
+    once by a caller that evaluates many states (the compiled step)."""
+    nf = 6 + nqf
+    nv = 6 + nq
+    return (np.zeros(nqf), np.zeros(nqf), np.empty((nb, 3, 3)), np.empty((nb, 3)),
+            np.empty((nb, 3)), np.empty((nb, 3)), np.empty((nb, 3)), np.empty((nb, 6)),
+            np.empty((nb, 6, 6)), np.empty((nb, 6, 6)), np.empty((nf, nf)), np.empty(nf),
+            np.empty((nf, nv)), np.empty((nv, nv)), np.empty(nv), np.empty((nb, 3)),
+            np.empty((nw, 3)), np.empty((nw, 3)), np.empty((nw, 3)), np.empty((nw, 3, 3)),
+            np.empty(nw), np.empty((nw, 6, nv)), np.zeros(6), np.zeros(nqf), np.zeros((nb, 6)))
+
+
+@jit
 def terms_kernel(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par, mount, wjf,
                  pos, quat, q, v0, w0, qd, g):
     """Returns (R, P, Z, W, V, COM, H, E, J, wheel_rot, wheel_centres,
     wheel_vel, wheel_omega, wheel_spin); shapes as in ``dynamics.Kinematics``
-    and ``dynamics.DynamicsTerms``."""
+    and ``dynamics.DynamicsTerms`` (fresh arrays)."""
+    ws = terms_workspace(parent.shape[0], G.shape[0], G.shape[1], wl.shape[0])
+    return terms_into(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par, mount,
+                      wjf, pos, quat, q, v0, w0, qd, g, ws)
+
+
+@jit
+def terms_into(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par, mount, wjf,
+               pos, quat, q, v0, w0, qd, g, ws):
+    """:func:`terms_kernel` into the arrays of ``ws`` (:func:`terms_workspace`):
+    returns views of them (overwritten by the next call with the same ``ws``)."""
+    (qf, qdf, R, P, Z, W, V, S, M, Ic, Hf, bias, T, H, E, COM, wc, wv, wo, wrot, spin, J,
+     zero6, zeroq, zerof) = ws
     nb = parent.shape[0]
     nqf = G.shape[0]
     nq = G.shape[1]
     nf = 6 + nqf
     nv = 6 + nq
     nw = wl.shape[0]
-    qf = np.zeros(nqf)
-    qdf = np.zeros(nqf)
     for i in range(nqf):
         a = 0.0
         b = 0.0
@@ -45,22 +69,11 @@ def terms_kernel(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par
             b += G[i, j] * qd[j]
         qf[i] = a
         qdf[i] = b
-    R = np.empty((nb, 3, 3))
-    P = np.empty((nb, 3))
-    Z = np.empty((nb, 3))
-    W = np.empty((nb, 3))
-    V = np.empty((nb, 3))
     _fk(parent, jtype, orot, opos, axis, pos, quat, qf, v0, w0, qdf, R, P, Z, W, V)
-    S = np.empty((nb, 6))
-    M = np.empty((nb, 6, 6))
     _spatial(jtype, mass, com, inertia, R, P, Z, S, M)
-    Ic = np.empty((nb, 6, 6))
-    Hf = np.empty((nf, nf))
     _crba(parent, S, M, Ic, Hf)
-    bias = np.empty(nf)
-    _rne(parent, S, M, P, V, W, qdf, np.zeros(6), np.zeros(nqf), g, np.zeros((nb, 6)), bias)
-    # Gb = blockdiag(I6, G): H = Gb^T Hf Gb, E = Gb^T bias
-    T = np.empty((nf, nv))                  # Hf Gb
+    _rne(parent, S, M, P, V, W, qdf, zero6, zeroq, g, zerof, bias)
+    # Gb = blockdiag(I6, G): H = Gb^T Hf Gb, E = Gb^T bias; T = Hf Gb
     for i in range(nf):
         for c in range(6):
             T[i, c] = Hf[i, c]
@@ -69,8 +82,6 @@ def terms_kernel(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par
             for k in range(nqf):
                 a += Hf[i, 6 + k] * G[k, c]
             T[i, 6 + c] = a
-    H = np.empty((nv, nv))
-    E = np.empty(nv)
     for r in range(6):
         for c in range(nv):
             H[r, c] = T[r, c]
@@ -85,15 +96,9 @@ def terms_kernel(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par
         for k in range(nqf):
             a += G[k, r] * bias[6 + k]
         E[6 + r] = a
-    COM = np.empty((nb, 3))
     for i in range(nb):
         for r in range(3):
             COM[i, r] = P[i, r] + R[i, r, 0] * com[i, 0] + R[i, r, 1] * com[i, 1] + R[i, r, 2] * com[i, 2]
-    wc = np.empty((nw, 3))
-    wv = np.empty((nw, 3))
-    wo = np.empty((nw, 3))
-    wrot = np.empty((nw, 3, 3))
-    spin = np.empty(nw)
     for k in range(nw):
         b = wl[k]
         p = par[k]
@@ -105,6 +110,5 @@ def terms_kernel(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par
                 wrot[k, r, c] = (R[p, r, 0] * mount[k, 0, c] + R[p, r, 1] * mount[k, 1, c]
                                  + R[p, r, 2] * mount[k, 2, c])
         spin[k] = qdf[wjf[k]]
-    J = np.empty((nw, 6, nv))
     _jac(parent, jtype, P, Z, G, wl, wc, J)
     return R, P, Z, W, V, COM, H, E, J, wrot, wc, wv, wo, spin

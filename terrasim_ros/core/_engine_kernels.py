@@ -21,8 +21,9 @@ import numpy as np
 
 from terrasim_ros.core._numba import HAVE_NUMBA, jit as _jit
 
-__all__ = ['HAVE_NUMBA', 'contact_motion_kernel', 'soil_terms_kernel', 'commit_kernel',
-           'motor_kernel', 'implicit_kernel', 'integrate_kernel', 'lu_solve', 'PARAMS']
+__all__ = ['HAVE_NUMBA', 'contact_motion_kernel', 'soil_terms_kernel', 'soil_terms_into',
+           'commit_kernel', 'motor_kernel', 'implicit_kernel', 'implicit_into', 'integrate_kernel',
+           'lu_solve', 'PARAMS']
 
 #: Exponent of the fresh-soil sinkage target of the rut memory: the loading
 #: curve grows about as z^(N + 1/2) (N ~ 0.6-1 for the shipped soils), so the
@@ -89,6 +90,21 @@ def soil_terms_kernel(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f
     (v_x, v_y, v_z, spin, sinkage), as the implicit step uses them (so the
     engine can report the wrench the step applied).
     """
+    nv = J.shape[2]
+    return soil_terms_into(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f_ms, f_th1,
+                           zmax, fmax, anchor, fnprev, r, width, mw, prm, wc, ww, parts, aux,
+                           flags, stick, U, C, Kg, nJ, Kw, dWc, np.empty((6, 6)),
+                           np.empty((6, 4)), np.empty((6, 4)), np.empty(6), np.empty(6),
+                           np.empty(3), np.empty((nv, 4)))
+
+
+@_jit
+def soil_terms_into(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f_ms, f_th1,
+                    zmax, fmax, anchor, fnprev, r, width, mw, prm,
+                    wc, ww, parts, aux, flags, stick, U, C, Kg, nJ, Kw, dWc,
+                    W6, dW, dWr, bz, gw, dwu, M):
+    """:func:`soil_terms_kernel` with its scratch arrays passed in: ``W6`` (6, 6),
+    ``dW``, ``dWr`` (6, 4), ``bz``, ``gw`` (6,), ``dwu`` (3,), ``M`` (nv, 4)."""
     nw = z.shape[0]
     nv = J.shape[2]
     dt = prm[0]
@@ -102,13 +118,6 @@ def soil_terms_kernel(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f
     zst = prm[8]
     dv = prm[9]
     dz = prm[10]
-    W6 = np.empty((6, 6))
-    dW = np.empty((6, 4))
-    dWr = np.empty((6, 4))
-    bz = np.empty(6)
-    gw = np.empty(6)
-    dwu = np.empty(3)
-    M = np.empty((nv, 4))
     for p in range(nv):
         for q in range(nv):
             C[p, q] = 0.0
@@ -492,6 +501,16 @@ def implicit_kernel(H, C, Kg, E, tau, bw, ww, J, K, D, v, dt, has_f, fgen, A, Kt
     Returns 0, or 1 if the system is singular or not finite.
     """
     nv = v.shape[0]
+    return implicit_into(H, C, Kg, E, tau, bw, ww, J, K, D, v, dt, has_f, fgen, A, Kt, v_new,
+                         np.empty((nv, nv)), np.empty(nv), np.empty(nv))
+
+
+@_jit
+def implicit_into(H, C, Kg, E, tau, bw, ww, J, K, D, v, dt, has_f, fgen, A, Kt, v_new, M, rhs,
+                  dv):
+    """:func:`implicit_kernel` with its scratch arrays passed in: ``M`` (nv, nv),
+    ``rhs``, ``dv`` (nv,)."""
+    nv = v.shape[0]
     nw = J.shape[0]
     nq = nv - 6
     if has_f:
@@ -508,8 +527,6 @@ def implicit_kernel(H, C, Kg, E, tau, bw, ww, J, K, D, v, dt, has_f, fgen, A, Kt
                     s += ww[w, j] * J[w, j, p]
             fgen[p] += s
     dt2 = dt * dt
-    M = np.empty((nv, nv))
-    rhs = np.empty(nv)
     for p in range(nv):
         for q in range(nv):
             Kt[p, q] = Kg[p, q]
@@ -525,7 +542,6 @@ def implicit_kernel(H, C, Kg, E, tau, bw, ww, J, K, D, v, dt, has_f, fgen, A, Kt
     for p in range(nv):
         for q in range(nv):
             M[p, q] = A[p, q]
-    dv = np.empty(nv)
     if lu_solve(M, rhs, dv):
         return 1
     for p in range(nv):

@@ -26,15 +26,15 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from terrasim_ros.core._numba import HAVE_NUMBA, numba
 from terrasim_ros.core._numba import jit as _jit
 from terrasim_ros.core._contact_kernels import contacts_kernel
-from terrasim_ros.core._dynamics_terms_kernel import terms_kernel
+from terrasim_ros.core._dynamics_terms_kernel import terms_into
 from terrasim_ros.core._engine_kernels import (commit_kernel, contact_motion_kernel,
-                                               implicit_kernel, integrate_kernel, lu_solve,
-                                               motor_kernel, soil_terms_kernel)
+                                               implicit_into, integrate_kernel, lu_solve,
+                                               motor_kernel, soil_terms_into)
+from terrasim_ros.core._step_layout import buffer_views, state_views, unpack, workspace
 from terrasim_ros.core._terramechanics_kernels import forces_kernel, motion_kernel
 
 __all__ = ['HAVE_NUMBA', 'CODES', 'run_steps', 'run_batch', 'KC']
@@ -106,12 +106,12 @@ def _twist_to_wheels(vx, wz, heading, wheel_xy, rs, explicit, steer_xy, wheel_st
 
 
 @_jit
-def _forces(z2, slip, skid, direction, sink_slip, g2, sp, wbar, kc, TM, out, clamped, deep):
+def _forces(z2, slip, skid, direction, sink_slip, g2, sp, wbar, kc, TM, out, clamped, deep, wb):
     """The paper's forces on 2 nw rows (nominal and perturbed sinkage), continued past
-    the model's largest sinkage (step.deep_sinkage) when ``deep``; 0 or 1 (refused)."""
+    the model's largest sinkage (step.deep_sinkage) when ``deep``; 0 or 1 (refused).
+    ``wb`` (1,): scratch."""
     n = z2.shape[0]
     act = TM[4]
-    wb = np.empty(1)
     wb[0] = wbar
     if forces_kernel(z2, slip, skid, g2[0], g2[1], g2[2], g2[3], g2[4], sp, 1, wb, direction,
                      act, sink_slip, kc[10], kc[8], kc[9], TM[0], TM[1], TM[2], TM[3], out,
@@ -140,16 +140,17 @@ def _forces(z2, slip, skid, direction, sink_slip, g2, sp, wbar, kc, TM, out, cla
 def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
               pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff,
               slip_t, dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext, last_vec, last_v3,
-              last_frame, last_inside, last_w, last_f, C_out):
+              last_frame, last_inside, last_w, last_f, C_out, ws):
     """One step (see the module docstring).  Returns 0 (committed) or a code of
-    :data:`CODES` (nothing changed).
+    :data:`CODES` (nothing changed).  ``ws``: the scratch arrays of
+    :func:`workspace` (allocated once per run, not per step).
 
     ``sc`` (10,): split (0/1), w_bar (N), energy (J), stall, slide, mobility code,
     twist mode (0/1), raw steering (0/1), settling (0/1: the set-down's braked
     step of ``step.advance(settling=True)``: no command stage, overshoot check or
     mobility; the holding torques go to ``last_f[10]``), unused.  ``lstate`` (8,): limiter value (2),
     rate (2), target (2), heading (2).  ``last_*``: the step's contact and force
-    fields for the snapshot (see ``core.compiled``)."""
+    fields for the snapshot (see ``core.compiled``; ``last_inside`` as 0.0/1.0)."""
     parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par, mount, wjf, grav = mc
     flat, nx, ny, grid = tc
     r, width, rs, g2, hl, hw, mw, TM = gc
@@ -164,16 +165,19 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
     nq = q.shape[0]
     nv = nq + 6
     dt = prm[0]
+    (cw, cs, lv, lr, hd, angs, tmp), (v0, w0, qd, tws, hdg, vec, v3, frame, inside, z, v_c, spin,
+                                      axles, z2, mo) = ws[0], ws[1]
+    s2, b2, d2, ss2, f, cl, ftw, cl2, wb, zz2, fp, clp = ws[2]
+    (wc, ww, parts, aux, flags, stick, U, C, Kg, nJ, Kw, dWc, W6, dW, dWr, bz, gw, dwu,
+     Ms) = ws[3]
+    w_rel, integ, tau_w, damp_w, tau, tau_s, stiff_s, damp_s, ref, bw, D, K = ws[4]
+    (fgen, A, Kt, v_new, Mi, rhs_i, dv_i, rising, A2, K2, rhs, dv, pos_n, quat_n, q_n, stats, Wr,
+     du, held) = ws[5]
     # ---- command stage (Simulator._step_once: limiter, twist mapping)
-    cw = np.empty(nw)
-    cs = np.empty(ns)
     for k in range(nw):
         cw[k] = cmd_w[k]
     for j in range(ns):
         cs[j] = cmd_s[j]
-    lv = np.empty(2)
-    lr = np.empty(2)
-    hd = np.empty(2)
     hd[0] = lstate[6]
     hd[1] = lstate[7]
     settling = sc[8] != 0.0
@@ -186,54 +190,39 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         elif lv[0] != 0.0 or lv[1] != 0.0:
             hd[0] = lv[0]
             hd[1] = lv[1]
-        angs = np.empty(ns)
-        tmp = np.empty(ns)
         _twist_to_wheels(lv[0], lv[1], hd, wheel_xy, rs, explicit, steer_xy, wheel_steer,
                          steer_sign, cw, angs, tmp)
         if sc[7] == 0.0:
             for j in range(ns):
                 cs[j] = angs[j]
     # ---- evaluate (step.evaluate)
-    v0 = v[0:3].copy()
-    w0 = v[3:6].copy()
-    qd = v[6:].copy()
-    (R, P, Z, W, V, COM, H, E, J, wrot, wc_, wv, wo, spin_) = terms_kernel(
+    for a in range(3):
+        v0[a] = v[a]
+        w0[a] = v[3 + a]
+    for p in range(nq):
+        qd[p] = v[6 + p]
+    (R, P, Z, W, V, COM, H, E, J, wrot, wc_, wv, wo, spin_) = terms_into(
         parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par, mount, wjf,
-        pos, quat, q, v0, w0, qd, grav)
-    hdg = np.empty((nw, 3))
+        pos, quat, q, v0, w0, qd, grav, tws)
     for i in range(nw):
         for a in range(3):
             hdg[i, a] = wrot[i, a, 0]
-    vec = np.empty((4, nw))
-    v3 = np.empty((4, nw, 3))
-    frame = np.empty((nw, 3, 3))
-    inside = np.empty(nw, dtype=np.bool_)
     if contacts_kernel(flat, nx, ny, grid, wc_, hdg, r, hl, hw, vec, v3, frame, inside):
         return 1
-    z = vec[0].copy()
-    v_c = np.empty((nw, 3))
-    spin = np.empty(nw)
-    axles = np.empty((nw, 3))
-    z2 = np.empty(2 * nw)
+    for i in range(nw):
+        z[i] = vec[0, i]
     contact_motion_kernel(wv, wo, wrot, frame, z, zmax, kc[15], v_c, spin, axles, z2)
-    mo = np.empty((4, nw))
     if motion_kernel(v_c, spin, rs, kc[0], mo):
         return 2
     split = sc[0] != 0.0
     w_bar = sc[1]
-    s2 = np.empty(2 * nw)
-    b2 = np.empty(2 * nw)
-    d2 = np.empty(2 * nw)
-    ss2 = np.empty(2 * nw)
     for i in range(2 * nw):
         k = i % nw
         s2[i] = slip_eff[k]
         b2[i] = skid_eff[k]
         d2[i] = dir_eff[k]
         ss2[i] = slip_z[k]
-    f = np.empty((9, 2 * nw))
-    cl = np.empty(2 * nw, dtype=np.bool_)
-    if _forces(z2, s2, b2, d2, ss2, g2, sp, w_bar, kc, TM, f, cl, True):
+    if _forces(z2, s2, b2, d2, ss2, g2, sp, w_bar, kc, TM, f, cl, True, wb):
         return 2
     ft = f
     if split:
@@ -244,41 +233,22 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
             # the transient skid is stored in the frame of the transient travel
             # sense: a pre-slip sense of the other sign has it mirrored
             b2[i] = -skid_eff[k] if (dir_t[k] < 0.0) != (dir_eff[k] < 0.0) else skid_eff[k]
-        ft = np.empty((9, 2 * nw))
-        cl2 = np.empty(2 * nw, dtype=np.bool_)
-        if _forces(z2, s2, b2, d2, ss2, g2, sp, w_bar, kc, TM, ft, cl2, True):
+        ft = ftw
+        if _forces(z2, s2, b2, d2, ss2, g2, sp, w_bar, kc, TM, ft, cl2, True, wb):
             return 2
-    wc = np.empty((nw, 6))
-    ww = np.empty((nw, 6))
-    parts = np.empty((4, nw))
-    aux = np.empty((3, nw))
-    flags = np.empty((2, nw), dtype=np.bool_)
-    stick = np.empty((nw, 2))
-    U = np.empty((nw, 4, nv))
-    C = np.empty((nv, nv))
-    Kg = np.empty((nv, nv))
-    nJ = np.empty((nw, nv))
-    Kw = np.empty((nw, nv))
-    dWc = np.empty((nw, 6, 5))
-    soil_terms_kernel(v_c, spin, z, frame, J, axles, f[0], ft[1], ft[3], ft[2], ft[5], ft[4],
-                      f[6], zmax, fmax, anchor, last_f[0], r, width, mw, prm, wc, ww, parts,
-                      aux, flags, stick, U, C, Kg, nJ, Kw, dWc)
+    soil_terms_into(v_c, spin, z, frame, J, axles, f[0], ft[1], ft[3], ft[2], ft[5], ft[4],
+                    f[6], zmax, fmax, anchor, last_f[0], r, width, mw, prm, wc, ww, parts,
+                    aux, flags, stick, U, C, Kg, nJ, Kw, dWc, W6, dW, dWr, bz, gw, dwu, Ms)
     # actuators
-    w_rel = np.empty(nw)
     for k in range(nw):
         w_rel[k] = qd[wheel_red[k]]
-    integ = integral.copy()
-    tau_w = np.empty(nw)
-    damp_w = np.empty(nw)
+        integ[k] = integral[k]
     motor_kernel(cw, w_rel, kp, ki, max_torque, max_speed, i_max, integ, kc[11], True, kc[7],
                  tau_w, damp_w)
-    tau = np.zeros(nq)
+    for p in range(nq):
+        tau[p] = 0.0
     for k in range(nw):
         tau[wheel_red[k]] = tau_w[k]
-    tau_s = np.empty(ns)
-    stiff_s = np.empty(ns)
-    damp_s = np.empty(ns)
-    ref = np.empty(ns)
     sdt = kc[12]
     for j in range(ns):
         target = min(max(cs[j], s_lo[j]), s_hi[j])
@@ -291,7 +261,8 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         stiff_s[j] = s_kp[j] if u == t else 0.0
         damp_s[j] = s_kd[j] if u == t else 0.0
         tau[steer_red[j]] = t
-    bw = np.zeros(6)
+    for a in range(6):
+        bw[a] = 0.0
     if f_ext[0] != 0.0 or f_ext[1] != 0.0 or f_ext[2] != 0.0:
         l0 = COM[0, 0] - pos[0]
         l1 = COM[0, 1] - pos[1]
@@ -302,8 +273,9 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         bw[3] = l1 * f_ext[2] - l2 * f_ext[1]
         bw[4] = l2 * f_ext[0] - l0 * f_ext[2]
         bw[5] = l0 * f_ext[1] - l1 * f_ext[0]
-    D = np.zeros(nv)
-    K = np.zeros(nv)
+    for p in range(nv):
+        D[p] = 0.0
+        K[p] = 0.0
     for k in range(nw):
         D[wheel_dof[k]] = damp_w[k] + kc[16] if settling else damp_w[k]
     for j in range(ns):
@@ -328,18 +300,15 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         s += tau[p]
     if not math.isfinite(s):
         return 4
-    fgen = np.empty(nv)
-    A = np.empty((nv, nv))
-    Kt = np.empty((nv, nv))
-    v_new = np.empty(nv)
-    if implicit_kernel(H, C, Kg, E, tau, bw, ww, J, K, D, v, dt, True, fgen, A, Kt, v_new):
+    if implicit_into(H, C, Kg, E, tau, bw, ww, J, K, D, v, dt, True, fgen, A, Kt, v_new, Mi,
+                     rhs_i, dv_i):
         return 5
     # plastic soil, loading -> unloading within the step (step.advance)
     z_eff = z2[:nw]
     fn_a = parts[2]
     anyr = False
-    rising = np.zeros(nw, dtype=np.bool_)
     for i in range(nw):
+        rising[i] = False
         if flags[0, i]:
             s = 0.0
             for p in range(nv):
@@ -348,8 +317,10 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
                 rising[i] = True
                 anyr = True
     if anyr:
-        A2 = A.copy()
-        K2 = Kt.copy()
+        for p in range(nv):
+            for qq in range(nv):
+                A2[p, qq] = A[p, qq]
+                K2[p, qq] = Kt[p, qq]
         for i in range(nw):
             if rising[i]:
                 ku = prm[1] * fn_a[i] / z_eff[i]
@@ -360,21 +331,15 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
                         dk = ku * o - Kw[i, p] * nJ[i, qq]
                         K2[p, qq] += dk
                         A2[p, qq] += dt * dt * dk + dt * cu * o
-        rhs = np.empty(nv)
         for p in range(nv):
             s = 0.0
             for qq in range(nv):
                 s += K2[p, qq] * v[qq]
             rhs[p] = dt * (fgen[p] - dt * s)
-        dv = np.empty(nv)
         if lu_solve(A2, rhs, dv):
             return 13
         for p in range(nv):
             v_new[p] = v[p] + dv[p]
-    pos_n = np.empty(3)
-    quat_n = np.empty(4)
-    q_n = np.empty(nq)
-    stats = np.empty(4)
     code = integrate_kernel(pos, quat, q, v_new, dt, wheel_dof, speed_limit, pos_n, quat_n, q_n,
                             stats)
     if code == 1:
@@ -395,7 +360,6 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         if abs(w1) > 1.1 * max_speed[k] + 0.1 and abs(w1 - w_rel[k]) > 0.5 * max_speed[k]:
             return 12
     # ---- the step is good: applied wrench (step.applied_wrench)
-    Wr = np.empty((nw, 6))
     for i in range(nw):
         rr = r[i]
         Wr[i, 0] = wc[i, 0]
@@ -404,7 +368,6 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         Wr[i, 3] = wc[i, 3] + rr * wc[i, 1]
         Wr[i, 4] = wc[i, 4] - rr * wc[i, 0]
         Wr[i, 5] = wc[i, 5]
-        du = np.empty(4)
         for a in range(4):
             s = 0.0
             for p in range(nv):
@@ -427,7 +390,7 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         for a in range(3):
             for b in range(3):
                 last_frame[i, a, b] = frame[i, a, b]
-        last_inside[i] = inside[i]
+        last_inside[i] = 1.0 if inside[i] else 0.0
         rr = r[i]
         last_w[0, i, 0] = Wr[i, 0]
         last_w[0, i, 1] = Wr[i, 1]
@@ -462,7 +425,6 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
                            dir_t, 1 if split else 0)
     split = sp_new != 0
     # pre-slip (step.preslip), with the applied normal forces
-    held = np.empty(nw, dtype=np.bool_)
     anyh = False
     for i in range(nw):
         held[i] = aux[1, i] < 1.0 and z_eff[i] > 0.0 and Wr[i, 2] > 0.0
@@ -470,7 +432,6 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
             anyh = True
     if anyh:
         ds = 1e-3
-        zz2 = np.empty(2 * nw)
         for i in range(2 * nw):
             k = i % nw
             zz2[i] = z_eff[k]
@@ -479,9 +440,7 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
             b2[i] = skid_eff[k]
             d2[i] = 1.0
             ss2[i] = slip_z[k]
-        fp = np.empty((9, 2 * nw))
-        clp = np.empty(2 * nw, dtype=np.bool_)
-        if _forces(zz2, s2, b2, d2, ss2, g2, sp, w_bar, kc, TM, fp, clp, False) == 0:
+        if _forces(zz2, s2, b2, d2, ss2, g2, sp, w_bar, kc, TM, fp, clp, False, wb) == 0:
             for i in range(nw):
                 lam = aux[0, i]
                 w = aux[1, i]
@@ -580,44 +539,63 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
     return 0
 
 
-def run_steps(n, mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
-              pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff,
-              slip_t, dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext, last_vec, last_v3,
-              last_frame, last_inside, last_w, last_f, C_out, done):
-    """Up to ``n`` steps; ``done[0]`` = steps committed.  Returns 0 or the code of
-    the step that stopped the run (not committed)."""
-    done[0] = 0
+@_jit
+def _views(df, di, hts, S, B):
+    """Everything ``step_once`` takes but the step and soil parameters and the
+    workspace, from the flat arguments."""
+    nw = di[0]
+    ns = di[1]
+    nq = di[2]
+    nv = di[3]
+    return unpack(df, di, hts), state_views(S, nw, ns, nq, nv), buffer_views(B, nw, ns, nv)
+
+
+@_jit
+def _ws(mc, di):
+    return workspace(mc[0].shape[0], mc[8].shape[0], di[2], di[0], di[1])
+
+
+def run_steps(n, df, di, hts, prm, sp, S, B):
+    """Up to ``n`` steps of the rover packed in the flat arrays (``core._step_layout``:
+    description ``df``/``di`` and terrain heights ``hts``, state ``S``, last-step
+    buffer ``B``; ``prm``, ``sp`` the step and soil parameters).  Returns ``(code,
+    done)``: 0 or the code of the step that stopped the run (not committed), and
+    the steps committed."""
+    (mc, tc, gc, mot, srv, lim, cm, kc, ix, fx), st, bf = _views(df, di, hts, S, B)
+    (pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff, slip_t,
+     dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext) = st
+    last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out = bf
+    ws = _ws(mc, di)
     for k in range(n):
         code = step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
                          pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff,
                          dir_eff, slip_t, dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext,
-                         last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out)
+                         last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out, ws)
         if code:
-            return code
-        done[0] = k + 1
-    return 0
+            return code, k
+    return 0, n
 
 
 @_jit
-def settle_steps(n_max, n_min, keep, mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
-                 pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff,
-                 slip_t, dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext, last_vec, last_v3,
-                 last_frame, last_inside, last_w, last_f, C_out, done):
+def settle_steps(n_max, n_min, keep, df, di, hts, prm, sp, S, B):
     """The set-down's settling loop (setdown.set_down): up to ``n_max`` steps with
     the wheels braked (``sc[8]`` = 1), each followed by zeroed slip states and
     velocities damped by ``keep``; stops once, from step ``n_min`` on, every
-    velocity is below 1e-4.  ``done[0]`` = steps committed, ``done[1]`` = 1 if it
-    converged.  Returns 0 or the code of the step that was not committed."""
-    done[0] = 0
-    done[1] = 0
+    velocity is below 1e-4.  Arguments as :func:`run_steps`.  Returns ``(code,
+    done, converged)``: 0 or the code of the step that was not committed, the
+    steps committed, 1 if it converged (else 0)."""
+    (mc, tc, gc, mot, srv, lim, cm, kc, ix, fx), st, bf = _views(df, di, hts, S, B)
+    (pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff, slip_t,
+     dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext) = st
+    last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out = bf
+    ws = _ws(mc, di)
     for i in range(n_max):
         code = step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
                          pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff,
                          dir_eff, slip_t, dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext,
-                         last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out)
+                         last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out, ws)
         if code:
-            return code
-        done[0] = i + 1
+            return code, i, 0
         for k in range(slip_eff.shape[0]):
             slip_eff[k] = 0.0
             slip_z[k] = 0.0
@@ -627,9 +605,8 @@ def settle_steps(n_max, n_min, keep, mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, 
             v[p] *= keep
             m = max(m, abs(v[p]))
         if i >= n_min and m < 1e-4:
-            done[1] = 1
-            return 0
-    return 0
+            return 0, i + 1, 1
+    return 0, n_max, 0
 
 
 if HAVE_NUMBA:
@@ -641,69 +618,87 @@ if HAVE_NUMBA:
         run_steps = numba.njit(cache=False, nogil=True)(run_steps)
 
 
-def _batch(k0, k1, n, stride, mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
-           pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff,
-           slip_t, dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext, sched_t, sched_c, sched_i,
-           t0, last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out, done, codes,
-           rec_pos, rec_quat, rec_v, rec_q, rec_mob):
+def _batch(k0, k1, n, stride, df, di, hts, prm, sp, S, B, sched_t, sched_c, sched_i, t0, done,
+           codes, rec_pos, rec_quat, rec_v, rec_q, rec_mob):
     """Rollouts ``k0 <= k < k1`` of up to ``n`` steps each (compiled with the GIL
-    released: ``core.batch`` runs disjoint ranges in parallel threads).
+    released: ``core.batch`` runs disjoint ranges in parallel threads; one
+    workspace per call).
 
-    ``prm``, ``sp`` and every argument from ``pos`` on have the rollout as its first axis, except
-    ``sched_*``: rollout k's command schedule is ``sched_c[k, m]`` = (vx, wz)
-    from time ``sched_t[k, m]`` (s) on (``+inf`` pads), ``sched_i[k]`` the next
-    entry to apply, ``t0[k]`` its time at the start.  Every ``stride`` steps
-    the state is recorded into ``rec_*[k, j]``.  ``codes[k]``: 0 or the code
-    of the step that stopped rollout k (``done[k]`` steps committed)."""
+    ``df``, ``di``, ``hts``: the shared description (``core._step_layout``); ``prm``,
+    ``sp``, ``S``, ``B`` and every argument from ``t0`` on have the rollout as
+    their first axis, and so have ``sched_*``: rollout k's command schedule
+    is ``sched_c[k, m]`` = (vx, wz) from time ``sched_t[k, m]`` (s) on
+    (``+inf`` pads), ``sched_i[k]`` the next entry to apply, ``t0[k]`` its
+    time at the start.  Every ``stride`` steps the state is recorded into
+    ``rec_*[k, j]``.  ``codes[k]``: 0 or the code of the step that stopped
+    rollout k (``done[k]`` steps committed)."""
+    mc, tc, gc, mot, srv, lim, cm, kc, ix, fx = unpack(df, di, hts)
+    nw = di[0]
+    ns = di[1]
+    nq = di[2]
+    nv = di[3]
+    ws = _ws(mc, di)
+    vmax = lim[0]
     for k in range(k0, k1):
-        dt = prm[k, 0]
+        (pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff, slip_t,
+         dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext) = state_views(S[k], nw, ns, nq, nv)
+        last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out = \
+            buffer_views(B[k], nw, ns, nv)
+        prm_k = prm[k]
+        sp_k = sp[k]
+        dt = prm_k[0]
         done[k] = 0
         codes[k] = 0
         for s in range(n):
             t = t0[k] + s * dt
             m = sched_i[k]
             m0 = m
-            keep = lstate[k, 4:8].copy()
+            keep4 = lstate[4]
+            keep5 = lstate[5]
+            keep6 = lstate[6]
+            keep7 = lstate[7]
             while m < sched_t.shape[1] and sched_t[k, m] <= t + 1e-9:
                 # set_body_twist (twist mode): new target, wheels follow the ramp's value
-                vx = min(max(sched_c[k, m, 0], -lim[0][0]), lim[0][0])
-                wz = min(max(sched_c[k, m, 1], -lim[0][1]), lim[0][1])
-                lstate[k, 4] = vx
-                lstate[k, 5] = wz
+                vx = min(max(sched_c[k, m, 0], -vmax[0]), vmax[0])
+                wz = min(max(sched_c[k, m, 1], -vmax[1]), vmax[1])
+                lstate[4] = vx
+                lstate[5] = wz
                 # Simulator._apply_twist(limiter.value): the steering heading
                 if vx != 0.0 or wz != 0.0:
-                    lstate[k, 6] = vx
-                    lstate[k, 7] = wz
-                elif lstate[k, 0] != 0.0 or lstate[k, 1] != 0.0:
-                    lstate[k, 6] = lstate[k, 0]
-                    lstate[k, 7] = lstate[k, 1]
+                    lstate[6] = vx
+                    lstate[7] = wz
+                elif lstate[0] != 0.0 or lstate[1] != 0.0:
+                    lstate[6] = lstate[0]
+                    lstate[7] = lstate[1]
                 m += 1
             sched_i[k] = m
-            code = step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm[k], sp[k],
-                             pos[k], quat[k], q[k], v[k], integral[k], sref[k], zmax[k], fmax[k],
-                             anchor[k], slip_eff[k], skid_eff[k], dir_eff[k], slip_t[k],
-                             dir_t[k], slip_z[k], sc[k], cmd_w[k], cmd_s[k], lstate[k],
-                             f_ext[k], last_vec[k], last_v3[k], last_frame[k], last_inside[k],
-                             last_w[k], last_f[k], C_out[k])
+            code = step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm_k, sp_k,
+                             pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff,
+                             skid_eff, dir_eff, slip_t, dir_t, slip_z, sc, cmd_w, cmd_s, lstate,
+                             f_ext, last_vec, last_v3, last_frame, last_inside, last_w, last_f,
+                             C_out, ws)
             if code:
                 # not committed: this step's schedule entries are applied again by the caller
                 codes[k] = code
                 sched_i[k] = m0
-                lstate[k, 4:8] = keep
+                lstate[4] = keep4
+                lstate[5] = keep5
+                lstate[6] = keep6
+                lstate[7] = keep7
                 break
             done[k] = s + 1
             if (s + 1) % stride == 0:
                 j = (s + 1) // stride - 1
                 if j < rec_pos.shape[1]:
                     for a in range(3):
-                        rec_pos[k, j, a] = pos[k, a]
+                        rec_pos[k, j, a] = pos[a]
                     for a in range(4):
-                        rec_quat[k, j, a] = quat[k, a]
-                    for a in range(v.shape[1]):
-                        rec_v[k, j, a] = v[k, a]
-                    for a in range(q.shape[1]):
-                        rec_q[k, j, a] = q[k, a]
-                    rec_mob[k, j] = sc[k, 5]
+                        rec_quat[k, j, a] = quat[a]
+                    for a in range(nv):
+                        rec_v[k, j, a] = v[a]
+                    for a in range(nq):
+                        rec_q[k, j, a] = q[a]
+                    rec_mob[k, j] = sc[5]
     return 0
 
 

@@ -70,7 +70,7 @@ def _soil_key(soil):
 def _clone(sim: Simulator) -> Simulator:
     """A deep copy of ``sim`` sharing its immutable model, soil, terrain and dynamics."""
     memo = {id(x): x for x in (sim.model, sim.soil, sim.terrain, sim._dynamics)}
-    cache = {k: sim.__dict__.pop(k) for k in ('_kpack', '_kbuf') if k in sim.__dict__}
+    cache = {k: sim.__dict__.pop(k) for k in ('_kpack',) if k in sim.__dict__}
     try:
         return copy.deepcopy(sim, memo)
     finally:
@@ -209,19 +209,15 @@ class BatchSimulator:
                     rec_v, rec_q, rec_mob):
         from terrasim_ros.core._step_kernel import run_batch
         sims = self.sims
-        args = _compiled.pack(sims[0])
-        per = [_compiled.state_arrays(s) for s in sims]
-        stacked = [np.ascontiguousarray(np.stack([p[i] for p in per])) for i in range(len(per[0]))]
+        p = _compiled.pack(sims[0])
+        S = np.stack([_compiled.gather(s, p) for s in sims])
+        B = np.stack([_compiled.buffer(s, p) for s in sims])
         prm = np.stack([s._prm for s in sims])
         sp = np.stack([_tm._soil_params(s.soil) for s in sims])
         sp.setflags(write=False)        # read-only, as the single path's: one compiled step
         t0 = np.zeros(len(sims))
-        b0 = _compiled._buffers(sims[0])
-        bufs = [np.zeros((len(sims),) + a.shape, dtype=a.dtype) for a in b0]
-        for k, s in enumerate(sims):
-            bufs[5][k, 0, :s.nw] = s._fn_prev
-        rest = (int(n), int(stride), *args, prm, sp, *stacked, sched_t, sched_c, sched_i, t0,
-                *bufs, done, codes, rec_pos, rec_quat, rec_v, rec_q, rec_mob)
+        rest = (int(n), int(stride), p.df, p.di, p.heights, prm, sp, S, B, sched_t, sched_c,
+                sched_i, t0, done, codes, rec_pos, rec_quat, rec_v, rec_q, rec_mob)
         K = len(sims)
         nth = max(1, min(self.threads, K))
         if nth == 1:
@@ -236,8 +232,7 @@ class BatchSimulator:
         for k, s in enumerate(sims):
             if not done[k]:
                 continue
-            _compiled.write_back(s, [a[k].copy() for a in stacked], int(done[k]),
-                                 [b[k] for b in bufs])
+            _compiled.write_back(s, S[k].copy(), int(done[k]), B[k].copy(), p)
 
     def _finish(self, k, start, n, stride, st, sc, m, rp, rq, rv, rqq, rm, errors, fallback):
         """Rollout ``k`` from step ``start`` to ``n`` through ``Simulator.step``."""

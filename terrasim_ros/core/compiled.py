@@ -2,17 +2,21 @@
 
 ``Simulator.step(n)`` hands whole runs of steps to
 :func:`terrasim_ros.core._step_kernel.run_steps` (one compiled call for up
-to ``n`` steps) through :func:`run`, which packs the simulator's immutable
-descriptions and mutable state into the kernel's arguments, and after the
-call writes the state back and builds the last step's fields for
-:meth:`Simulator.snapshot` (lazily: only what a snapshot reads, once per
-call, not per step).  The Python stages of :mod:`terrasim_ros.core.step` stay
-the reference and the fallback: a step the kernel does not commit (a guard
+to ``n`` steps) through :func:`run`.  The call takes a handful of flat
+arrays (layout: :mod:`terrasim_ros.core._step_layout`): the simulator's
+immutable descriptions packed once (:func:`pack`, cached), its mutable state
+gathered into one vector (:func:`gather`, one ``np.concatenate``) and a
+fresh last-step buffer.  After the call the simulator's state arrays become
+views of that vector and the last step's fields (for
+:meth:`Simulator.snapshot`) read-only views of the buffer, built lazily
+(:class:`LastStep`): no per-step Python and no copies per call beyond the
+gather.  The Python stages of :mod:`terrasim_ros.core.step` stay the
+reference and the fallback: a step the kernel does not commit (a guard
 fired, a kernel refused its input, a wheel overshot) is taken by
 ``Simulator._step_once`` (substep retries, precise errors).
 
-:func:`pack` is shared with :class:`terrasim_ros.core.batch.BatchSimulator`.
-Units SI.
+:func:`pack`, :func:`gather`, :func:`buffer` and :func:`write_back` are shared
+with :class:`terrasim_ros.core.batch.BatchSimulator`.  Units SI.
 """
 from __future__ import annotations
 
@@ -24,13 +28,26 @@ from terrasim_ros.core import actuators as _act
 from terrasim_ros.core import dynamics as _dyn
 from terrasim_ros.core import step as _step
 from terrasim_ros.core import terramechanics as _tm
+from terrasim_ros.core import _step_layout as _lay
 from terrasim_ros.core._numba import HAVE_NUMBA
 from terrasim_ros.core.contact import Contacts, _grid_consts, _CONTACT_FIELDS
 from terrasim_ros.core.mobility import STATES
 
-__all__ = ['available', 'run', 'settle', 'pack', 'state_arrays', 'write_back', 'LastStep']
+__all__ = ['available', 'run', 'settle', 'pack', 'gather', 'buffer', 'write_back', 'LastStep',
+           'Packed']
 
 _EMPTY = np.zeros(0)
+
+
+def _py(fn):
+    return getattr(fn, 'py_func', fn)
+
+
+# the layout functions, uncompiled: the same views in Python as in the kernel
+_state_views = _py(_lay.state_views)
+_buffer_views = _py(_lay.buffer_views)
+_state_size = _py(_lay.state_size)
+_buffer_size = _py(_lay.buffer_size)
 
 
 def available(sim, *, settling: bool = False) -> bool:
@@ -61,14 +78,17 @@ def _pack_key(sim):
 
 def pack(sim):
     """The kernel's description arguments of ``sim`` (model, terrain, geometry,
-    actuators, limits, command mapping, step constants, indices): a tuple
-    ``(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx)`` (cached on ``sim`` while
-    :func:`_pack_key` is unchanged)."""
+    actuators, limits, command mapping, step constants, indices), the tuples
+    ``(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx)`` of :func:`_pack` flattened
+    into a :class:`Packed` (cached on ``sim`` while :func:`_pack_key` is
+    unchanged)."""
     key = _pack_key(sim)
     cached = sim.__dict__.get('_kpack')
     if cached is not None and cached[0] == key:
         return cached[1]
-    out = _pack(sim)
+    mc, tc, *rest = _pack(sim)
+    out = _flatten(sim, (mc, tc[1:], *rest))
+    out.heights = tc[0]
     sim._kpack = (key, out)
     return out
 
@@ -108,61 +128,107 @@ def _pack(sim):
     return mc, tc, gc, mot, srv, lim, cm, kc, ix, fx
 
 
-def state_arrays(sim):
-    """The kernel's mutable arguments of ``sim`` (fresh arrays, or the simulator's
-    own where the reference path also updates them in place)."""
+class Packed:
+    """The flat kernel arguments of a simulator's description (``core._step_layout``):
+    ``df``, ``di``, the terrain's ``heights``; the sizes ``nw``, ``ns``, ``nq``,
+    ``nv``; the state and buffer lengths ``n_state``, ``n_buf``; offsets in the
+    buffer of the normal-force row (``fn0``), the holding-torque row (``hold0``)
+    and ``C`` (``c0``)."""
+
+    __slots__ = ('df', 'di', 'heights', 'nw', 'ns', 'nq', 'nv', 'n_state', 'n_buf', 'fn0',
+                 'hold0', 'c0')
+
+
+def _flatten(sim, tuples) -> Packed:
+    items, scalars = [], []
+
+    def walk(x):
+        if isinstance(x, tuple):
+            for y in x:
+                walk(y)
+        elif isinstance(x, np.ndarray):
+            items.append(x)
+        else:
+            scalars.append(int(x))
+    walk(tuples)
+    kinds = [('i' if np.issubdtype(a.dtype, np.integer) else 'f') + str(a.ndim) for a in items]
+    if kinds != list(_lay.SPEC) or len(scalars) != 3:
+        raise RuntimeError(f'compiled.pack: description layout {kinds} + {len(scalars)} scalars '
+                           f'does not match _step_layout.SPEC')
+    p = Packed()
+    p.nw, p.ns, p.nq, p.nv = int(sim.nw), int(sim.ns), int(sim.model.nq), int(sim.model.nv)
+    n = len(items)
+    head = [p.nw, p.ns, p.nq, p.nv] + scalars + [n]
+    hdr, floats, ints = [], [], []
+    fo, io = 0, _lay.HEADER + 4 * n
+    for a in items:
+        dims = list(a.shape) + [0] * (3 - a.ndim)
+        if a.dtype.kind == 'f':
+            hdr += [fo] + dims
+            floats.append(np.ravel(a).astype(np.float64))
+            fo += a.size
+        else:
+            hdr += [io] + dims
+            ints.append(np.ravel(a).astype(np.int64))
+            io += a.size
+    p.df = np.concatenate(floats)
+    p.di = np.concatenate([np.array(head + hdr, dtype=np.int64)] + ints)
+    p.n_state = int(_state_size(p.nw, p.ns, p.nq, p.nv))
+    p.n_buf = int(_buffer_size(p.nw, p.ns, p.nv))
+    # offsets of the fields Python reads or seeds: the views of an index ramp
+    *_, f, C = _buffer_views(np.arange(p.n_buf, dtype=np.float64), p.nw, p.ns, p.nv)
+    p.fn0, p.hold0, p.c0 = int(f[0, 0]), int(f[10, 0]), int(C[0, 0])
+    return p
+
+
+_STATE_INDEX = {s: float(i) for i, s in enumerate(STATES)}
+
+
+def gather(sim, p: Packed) -> np.ndarray:
+    """The kernel's state vector ``S`` of ``sim`` (a fresh array; layout
+    ``_step_layout.state_views``)."""
     st = sim._state
     sc0 = sim._soilc
     li = sim._limiter
-    pos = _f(st.base_position).copy()
-    quat = _f(st.base_quaternion).copy()
-    q = _f(st.q).copy()
-    v = np.concatenate([st.base_linear_velocity, st.base_angular_velocity, st.qdot]).astype(float)
     mob = sim._mobility
-    sc = np.array([1.0 if sim._split else 0.0, sim._w_bar, sim._energy, mob._stall, mob._slide,
-                   float(STATES.index(mob.state)), 1.0 if sim._twist_mode else 0.0,
-                   1.0 if sim._raw_steering else 0.0, 1.0 if sim._settling else 0.0, 0.0])
-    lstate = np.concatenate([li.value, li.rate, li.target, sim._heading]).astype(float)
-    integral = _f(sim._motors.integral).copy()
-    sref = _f(sim._servos.reference).copy()
-    arrays = [pos, quat, q, v, integral, sref]
-    for name in ('z_max', 'f_max', 'anchor'):
-        setattr(sc0, name, _f(getattr(sc0, name)))
-        arrays.append(getattr(sc0, name))
-    for name in ('_slip_eff', '_skid_eff', '_dir_eff', '_slip_t', '_dir_t', '_slip_z'):
-        setattr(sim, name, _f(getattr(sim, name)))
-        arrays.append(getattr(sim, name))
-    sim._cmd_w = _f(sim._cmd_w)
-    sim._cmd_s = _f(sim._cmd_s)
-    arrays += [sc, sim._cmd_w, sim._cmd_s, lstate, _f(sim._f_ext)]
-    return arrays
+    S = np.concatenate((
+        st.base_position, st.base_quaternion, st.q, st.base_linear_velocity,
+        st.base_angular_velocity, st.qdot, sim._motors.integral, sim._servos.reference,
+        sc0.z_max, sc0.f_max, np.ravel(sc0.anchor), sim._slip_eff, sim._skid_eff, sim._dir_eff,
+        sim._slip_t, sim._dir_t, sim._slip_z,
+        (1.0 if sim._split else 0.0, sim._w_bar, sim._energy, mob._stall, mob._slide,
+         _STATE_INDEX[mob.state], 1.0 if sim._twist_mode else 0.0,
+         1.0 if sim._raw_steering else 0.0, 1.0 if sim._settling else 0.0, 0.0),
+        sim._cmd_w, sim._cmd_s, li.value, li.rate, li.target, sim._heading, sim._f_ext),
+        dtype=np.float64)
+    if S.shape[0] != p.n_state:
+        raise RuntimeError(f'compiled.gather: state of {S.shape[0]} numbers, the layout '
+                           f'has {p.n_state}')
+    return S
 
 
-def _buffers(sim):
-    b = sim.__dict__.get('_kbuf')
-    nw, ns, nv = sim.nw, sim.ns, sim.model.nv
-    if b is None:
-        b = (np.empty((4, nw)), np.empty((4, nw, 3)), np.empty((nw, 3, 3)),
-             np.empty(nw, dtype=np.bool_), np.empty((2, nw, 6)),
-             np.zeros((11, max(nw, ns))), np.empty((nv, nv)))
-        sim._kbuf = b
-    return b
+def buffer(sim, p: Packed) -> np.ndarray:
+    """A fresh last-step buffer ``B`` seeded with the previous normal forces."""
+    B = np.zeros(p.n_buf)
+    B[p.fn0:p.fn0 + p.nw] = sim._fn_prev
+    return B
 
 
 class LastStep(dict):
     """``Simulator._last`` after a compiled run: the last step's fields (as
-    ``step.evaluate``/``advance`` leave them) from copies of the kernel's
-    buffers, built into the dict on first access."""
+    ``step.evaluate``/``advance`` leave them) as read-only views of the run's
+    last-step buffer ``B``, built into the dict on first access."""
 
-    def __init__(self, nw, ns, bufs):
+    def __init__(self, p: Packed, B):
         super().__init__()
-        self._args = (nw, ns, bufs)
+        self._args = (p.nw, p.ns, p.nv, B)
 
     def _fill(self):
         if self._args is not None:
-            nw, ns, bufs = self._args
+            nw, ns, nv, B = self._args
             self._args = None
-            self.update(_info(nw, ns, *bufs))
+            vec, v3, frame, inside, w, f, _C = _buffer_views(B, nw, ns, nv)
+            self.update(_info(nw, ns, vec, v3, frame, inside != 0.0, w, f))
 
     def __getitem__(self, key):
         self._fill()
@@ -199,7 +265,7 @@ class LastStep(dict):
 
 
 def _info(nw, ns, vec, v3, frame, inside, w, f):
-    # private copies, frozen: snapshot() can hand them out without copying again
+    # private (the run's own buffer), frozen: snapshot() can hand them out without copying
     for a in (vec, v3, frame, inside, w, f):
         a.flags.writeable = False
     con = object.__new__(Contacts)
@@ -210,14 +276,12 @@ def _info(nw, ns, vec, v3, frame, inside, w, f):
                 z=con.sinkage, z_eff=f[7, :nw], w_rel=f[8, :nw], tau_s=f[9, :ns])
 
 
-def write_back(sim, arrays, done: int, buf) -> None:
-    """Install the state the kernel advanced by ``done`` (> 0) steps: ``arrays`` as
-    :func:`state_arrays` gave them (or copies of them: a batch's rows), ``buf``
-    the kernel's last-step buffers (:func:`_buffers`; copied here)."""
+def write_back(sim, S, done: int, B, p: Packed) -> None:
+    """Install the state the kernel advanced by ``done`` (> 0) steps: the simulator's
+    state arrays become views of ``S`` (the run's own: :func:`gather` or a copy of a
+    batch row), its last step views of ``B`` (made read-only here)."""
     (pos, quat, q, v, integral, sref, zm, fm, an, se, ke, de, slt, dit, sz, sc, cw, cs,
-     lstate, _fe) = arrays
-    # the arrays the reference path updates in place (already the simulator's own
-    # in the single-rover path)
+     lstate, _fe) = _state_views(S, p.nw, p.ns, p.nq, p.nv)
     sc0 = sim._soilc
     sc0.z_max, sc0.f_max, sc0.anchor = zm, fm, an
     sim._slip_eff, sim._skid_eff, sim._dir_eff, sim._slip_t, sim._dir_t, sim._slip_z = \
@@ -227,26 +291,30 @@ def write_back(sim, arrays, done: int, buf) -> None:
     st.base_position = pos
     st.base_quaternion = quat
     st.q = q
-    st.base_linear_velocity = v[:3].copy()
-    st.base_angular_velocity = v[3:6].copy()
-    st.qdot = v[6:].copy()
+    st.base_linear_velocity = v[:3]
+    st.base_angular_velocity = v[3:6]
+    st.qdot = v[6:]
     sim._motors.integral = integral
     sim._servos.reference = sref
-    sim._split = bool(sc[0])
-    sim._w_bar = float(sc[1])
-    sim._energy = float(sc[2])
+    split, w_bar, energy, stall, slide, mstate = sc[:6].tolist()
+    sim._split = bool(split)
+    sim._w_bar = w_bar
+    sim._energy = energy
     mob = sim._mobility
-    mob._stall, mob._slide, mob.state = float(sc[3]), float(sc[4]), STATES[int(sc[5])]
+    mob._stall, mob._slide, mob.state = stall, slide, STATES[int(mstate)]
     li = sim._limiter
-    li.value, li.rate, li.target = lstate[0:2].copy(), lstate[2:4].copy(), lstate[4:6].copy()
-    sim._heading = lstate[6:8].copy()
+    li.value, li.rate, li.target = lstate[0:2], lstate[2:4], lstate[4:6]
+    sim._heading = lstate[6:8]
     sim._steps += done
     sim._time = sim._steps * sim.dt
-    sim._last = LastStep(sim.nw, sim.ns, tuple(a.copy() for a in buf[:6]))
-    sim._fn_prev = buf[5][0, :sim.nw].copy()
-    sim._C = buf[6].copy()
+    nw, nv = p.nw, p.nv
+    # writable copies for the reference path (its kernels take them as arguments)
+    sim._fn_prev = B[p.fn0:p.fn0 + nw].copy()
+    sim._C = B[p.c0:p.c0 + nv * nv].reshape(nv, nv).copy()
     if sim._settling:
-        sim._hold = buf[5][10, :sim.nw].copy()
+        sim._hold = B[p.hold0:p.hold0 + nw].copy()
+    B.flags.writeable = False
+    sim._last = LastStep(p, B)
 
 
 def settle(sim, n_max: int, n_min: int, keep: float):
@@ -255,17 +323,14 @@ def settle(sim, n_max: int, n_min: int, keep: float):
     to rest, and 0 or the code of the step that was not committed (the caller
     goes on with the reference loop from step ``done``)."""
     from terrasim_ros.core._step_kernel import settle_steps
-    args = pack(sim)
-    arrays = state_arrays(sim)
-    buf = _buffers(sim)
-    buf[5][0, :sim.nw] = sim._fn_prev
-    done = np.zeros(2, dtype=np.int64)
-    code = settle_steps(int(n_max), int(n_min), float(keep), *args, sim._prm,
-                        _tm._soil_params(sim.soil), *arrays, *buf, done)
-    k = int(done[0])
+    p = pack(sim)
+    S = gather(sim, p)
+    B = buffer(sim, p)
+    code, k, conv = settle_steps(int(n_max), int(n_min), float(keep), p.df, p.di, p.heights,
+                                 sim._prm, _tm._soil_params(sim.soil), S, B)
     if k:
-        write_back(sim, arrays, k, buf)
-    return k, bool(done[1]), int(code)
+        write_back(sim, S, k, B, p)
+    return k, bool(conv), int(code)
 
 
 def run(sim, n: int):
@@ -274,13 +339,11 @@ def run(sim, n: int):
     that stopped the run (not committed: the caller takes it through the
     reference path)."""
     from terrasim_ros.core._step_kernel import run_steps
-    args = pack(sim)
-    arrays = state_arrays(sim)
-    buf = _buffers(sim)
-    buf[5][0, :sim.nw] = sim._fn_prev
-    done = np.zeros(1, dtype=np.int64)
-    code = run_steps(int(n), *args, sim._prm, _tm._soil_params(sim.soil), *arrays, *buf, done)
-    k = int(done[0])
+    p = pack(sim)
+    S = gather(sim, p)
+    B = buffer(sim, p)
+    code, k = run_steps(int(n), p.df, p.di, p.heights, sim._prm, _tm._soil_params(sim.soil), S,
+                        B)
     if k:
-        write_back(sim, arrays, k, buf)
-    return k, int(code)
+        write_back(sim, S, k, B, p)
+    return k, code
