@@ -13,8 +13,9 @@ import numpy as np
 
 from terrasim_ros.core import _dynamics_kernels as _dk
 from terrasim_ros.core._numba import HAVE_NUMBA, jit
+from terrasim_ros.core._step_layout import terms_size, terms_views
 
-__all__ = ['HAVE_NUMBA', 'terms_kernel', 'terms_into', 'terms_workspace']
+__all__ = ['HAVE_NUMBA', 'terms_kernel', 'terms_into']
 
 _fk = _dk.fk_kernel
 _spatial = _dk.spatial_kernel
@@ -24,26 +25,16 @@ _jac = _dk.jacobian_kernel
 
 
 @jit
-def terms_workspace(nb, nqf, nq, nw):
-    """The arrays :func:`terms_into` writes (and returns views of): a tuple, allocated
-    once by a caller that evaluates many states (the compiled step)."""
-    nf = 6 + nqf
-    nv = 6 + nq
-    return (np.zeros(nqf), np.zeros(nqf), np.empty((nb, 3, 3)), np.empty((nb, 3)),
-            np.empty((nb, 3)), np.empty((nb, 3)), np.empty((nb, 3)), np.empty((nb, 6)),
-            np.empty((nb, 6, 6)), np.empty((nb, 6, 6)), np.empty((nf, nf)), np.empty(nf),
-            np.empty((nf, nv)), np.empty((nv, nv)), np.empty(nv), np.empty((nb, 3)),
-            np.empty((nw, 3)), np.empty((nw, 3)), np.empty((nw, 3)), np.empty((nw, 3, 3)),
-            np.empty(nw), np.empty((nw, 6, nv)), np.zeros(6), np.zeros(nqf), np.zeros((nb, 6)))
-
-
-@jit
 def terms_kernel(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par, mount, wjf,
                  pos, quat, q, v0, w0, qd, g):
     """Returns (R, P, Z, W, V, COM, H, E, J, wheel_rot, wheel_centres,
     wheel_vel, wheel_omega, wheel_spin); shapes as in ``dynamics.Kinematics``
     and ``dynamics.DynamicsTerms`` (fresh arrays)."""
-    ws = terms_workspace(parent.shape[0], G.shape[0], G.shape[1], wl.shape[0])
+    nb = parent.shape[0]
+    nqf = G.shape[0]
+    nq = G.shape[1]
+    nw = wl.shape[0]
+    ws = terms_views(np.zeros(terms_size(nb, nqf, nq, nw)), 0, nb, nqf, nq, nw)[0]
     return terms_into(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par, mount,
                       wjf, pos, quat, q, v0, w0, qd, g, ws)
 
@@ -51,7 +42,7 @@ def terms_kernel(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par
 @jit
 def terms_into(parent, jtype, orot, opos, axis, mass, com, inertia, G, wl, par, mount, wjf,
                pos, quat, q, v0, w0, qd, g, ws):
-    """:func:`terms_kernel` into the arrays of ``ws`` (:func:`terms_workspace`):
+    """:func:`terms_kernel` into the arrays of ``ws`` (``_step_layout.terms_views``):
     returns views of them (overwritten by the next call with the same ``ws``)."""
     (qf, qdf, R, P, Z, W, V, S, M, Ic, Hf, bias, T, H, E, COM, wc, wv, wo, wrot, spin, J,
      zero6, zeroq, zerof) = ws

@@ -551,21 +551,21 @@ def _views(df, di, hts, S, B):
 
 
 @_jit
-def _ws(mc, di):
-    return workspace(mc[0].shape[0], mc[8].shape[0], di[2], di[0], di[1])
+def _ws(mc, di, wf, wb):
+    return workspace(wf, wb, mc[0].shape[0], mc[8].shape[0], di[2], di[0], di[1])[0]
 
 
-def run_steps(n, df, di, hts, prm, sp, S, B):
+def run_steps(n, df, di, hts, prm, sp, S, B, wf, wb):
     """Up to ``n`` steps of the rover packed in the flat arrays (``core._step_layout``:
     description ``df``/``di`` and terrain heights ``hts``, state ``S``, last-step
-    buffer ``B``; ``prm``, ``sp`` the step and soil parameters).  Returns ``(code,
-    done)``: 0 or the code of the step that stopped the run (not committed), and
+    buffer ``B``; ``prm``, ``sp`` the step and soil parameters; ``wf``, ``wb`` the
+    workspace, ``_step_layout.workspace``).  Returns ``(code, done)``: 0 or the code of the step that stopped the run (not committed), and
     the steps committed."""
     (mc, tc, gc, mot, srv, lim, cm, kc, ix, fx), st, bf = _views(df, di, hts, S, B)
     (pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff, slip_t,
      dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext) = st
     last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out = bf
-    ws = _ws(mc, di)
+    ws = _ws(mc, di, wf, wb)
     for k in range(n):
         code = step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
                          pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff,
@@ -577,7 +577,7 @@ def run_steps(n, df, di, hts, prm, sp, S, B):
 
 
 @_jit
-def settle_steps(n_max, n_min, keep, df, di, hts, prm, sp, S, B):
+def settle_steps(n_max, n_min, keep, df, di, hts, prm, sp, S, B, wf, wb):
     """The set-down's settling loop (setdown.set_down): up to ``n_max`` steps with
     the wheels braked (``sc[8]`` = 1), each followed by zeroed slip states and
     velocities damped by ``keep``; stops once, from step ``n_min`` on, every
@@ -588,7 +588,7 @@ def settle_steps(n_max, n_min, keep, df, di, hts, prm, sp, S, B):
     (pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff, slip_t,
      dir_t, slip_z, sc, cmd_w, cmd_s, lstate, f_ext) = st
     last_vec, last_v3, last_frame, last_inside, last_w, last_f, C_out = bf
-    ws = _ws(mc, di)
+    ws = _ws(mc, di, wf, wb)
     for i in range(n_max):
         code = step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
                          pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff,
@@ -619,10 +619,10 @@ if HAVE_NUMBA:
 
 
 def _batch(k0, k1, n, stride, df, di, hts, prm, sp, S, B, sched_t, sched_c, sched_i, t0, done,
-           codes, rec_pos, rec_quat, rec_v, rec_q, rec_mob):
+           codes, rec_pos, rec_quat, rec_v, rec_q, rec_mob, wf, wb):
     """Rollouts ``k0 <= k < k1`` of up to ``n`` steps each (compiled with the GIL
-    released: ``core.batch`` runs disjoint ranges in parallel threads; one
-    workspace per call).
+    released: ``core.batch`` runs disjoint ranges in parallel threads, each with
+    its own workspace ``wf``, ``wb``).
 
     ``df``, ``di``, ``hts``: the shared description (``core._step_layout``); ``prm``,
     ``sp``, ``S``, ``B`` and every argument from ``t0`` on have the rollout as
@@ -637,7 +637,7 @@ def _batch(k0, k1, n, stride, df, di, hts, prm, sp, S, B, sched_t, sched_c, sche
     ns = di[1]
     nq = di[2]
     nv = di[3]
-    ws = _ws(mc, di)
+    ws = _ws(mc, di, wf, wb)
     vmax = lim[0]
     for k in range(k0, k1):
         (pos, quat, q, v, integral, sref, zmax, fmax, anchor, slip_eff, skid_eff, dir_eff, slip_t,

@@ -17,20 +17,20 @@ allocation).  The same functions, uncompiled (``.py_func``), give
   kinds and ranks in order.
 * **State** ``S`` (:func:`state_size`,): see :func:`state_views`.
 * **Last-step buffer** ``B`` (:func:`buffer_size`,): see :func:`buffer_views`.
-* **Workspace**: :func:`workspace`, every scratch array of one step, allocated
-  once per call (per thread in a batch) instead of ~100 times per step.
+* **Workspace** ``(wf, wb)`` (float64, bool): :func:`workspace`, every scratch
+  array of one step as views, allocated once per simulator (per thread in a
+  batch) instead of ~150 arrays per step; :func:`terms_views` is the part the
+  dynamics terms write (``_dynamics_terms_kernel.terms_into``).
 
 Units SI.
 """
 from __future__ import annotations
 
-import numpy as np
 
-from terrasim_ros.core._dynamics_terms_kernel import terms_workspace
 from terrasim_ros.core._numba import jit as _jit
 
 __all__ = ['SPEC', 'HEADER', 'unpack', 'state_views', 'state_size', 'buffer_views',
-           'buffer_size', 'workspace']
+           'buffer_size', 'workspace', 'terms_views', 'terms_size']
 
 #: Kind and rank of the description items, in order ('f' float64, 'i' int64):
 #: mc (14), tc (grid; the heights are an argument of their own), gc (16), mot (5),
@@ -175,29 +175,161 @@ def buffer_views(B, nw, ns, nv):
 
 
 @_jit
-def workspace(nb, nqf, nq, nw, ns):
-    """Every scratch array of one ``step_once`` (grouped as it unpacks them)."""
+def _t1(w, o, n):
+    return w[o:o + n], o + n
+
+
+@_jit
+def _t2(w, o, a, b):
+    return w[o:o + a * b].reshape((a, b)), o + a * b
+
+
+@_jit
+def _t3(w, o, a, b, c):
+    return w[o:o + a * b * c].reshape((a, b, c)), o + a * b * c
+
+
+@_jit
+def terms_views(w, o, nb, nqf, nq, nw):
+    """The arrays ``_dynamics_terms_kernel.terms_into`` writes, as views of ``w`` from
+    offset ``o`` (the last three must be zeros and stay so); returns ``(arrays, end)``."""
+    nf = 6 + nqf
+    nv = 6 + nq
+    qf, o = _t1(w, o, nqf)
+    qdf, o = _t1(w, o, nqf)
+    R, o = _t3(w, o, nb, 3, 3)
+    P, o = _t2(w, o, nb, 3)
+    Z, o = _t2(w, o, nb, 3)
+    W, o = _t2(w, o, nb, 3)
+    V, o = _t2(w, o, nb, 3)
+    S, o = _t2(w, o, nb, 6)
+    M, o = _t3(w, o, nb, 6, 6)
+    Ic, o = _t3(w, o, nb, 6, 6)
+    Hf, o = _t2(w, o, nf, nf)
+    bias, o = _t1(w, o, nf)
+    T, o = _t2(w, o, nf, nv)
+    H, o = _t2(w, o, nv, nv)
+    E, o = _t1(w, o, nv)
+    COM, o = _t2(w, o, nb, 3)
+    wc, o = _t2(w, o, nw, 3)
+    wv, o = _t2(w, o, nw, 3)
+    wo, o = _t2(w, o, nw, 3)
+    wrot, o = _t3(w, o, nw, 3, 3)
+    spin, o = _t1(w, o, nw)
+    J, o = _t3(w, o, nw, 6, nv)
+    zero6, o = _t1(w, o, 6)
+    zeroq, o = _t1(w, o, nqf)
+    zerof, o = _t2(w, o, nb, 6)
+    return (qf, qdf, R, P, Z, W, V, S, M, Ic, Hf, bias, T, H, E, COM, wc, wv, wo, wrot, spin, J,
+            zero6, zeroq, zerof), o
+
+
+@_jit
+def terms_size(nb, nqf, nq, nw):
+    """Length of the ``w`` that :func:`terms_views` takes (from offset 0)."""
+    nf = 6 + nqf
+    nv = 6 + nq
+    return 3 * nqf + 108 * nb + nf * nf + nf + nf * nv + nv * nv + nv + 19 * nw + 6 * nw * nv + 6
+
+
+@_jit
+def workspace(wf, wb, nb, nqf, nq, nw, ns):
+    """Every scratch array of one ``step_once`` (grouped as it unpacks them) as views
+    of the float64 ``wf`` (zeros at first) and the boolean ``wb``; returns
+    ``(arrays, floats used, booleans used)`` (``core.compiled`` sizes them so)."""
     nv = 6 + nq
     n2 = 2 * nw
-    cmd = (np.empty(nw), np.empty(ns), np.empty(2), np.empty(2), np.empty(2), np.empty(ns),
-           np.empty(ns))
-    ev = (np.empty(3), np.empty(3), np.empty(nq), terms_workspace(nb, nqf, nq, nw),
-          np.empty((nw, 3)), np.empty((4, nw)), np.empty((4, nw, 3)), np.empty((nw, 3, 3)),
-          np.empty(nw, dtype=np.bool_), np.empty(nw), np.empty((nw, 3)), np.empty(nw),
-          np.empty((nw, 3)), np.empty(n2), np.empty((4, nw)))
-    fo = (np.empty(n2), np.empty(n2), np.empty(n2), np.empty(n2), np.empty((9, n2)),
-          np.empty(n2, dtype=np.bool_), np.empty((9, n2)), np.empty(n2, dtype=np.bool_),
-          np.empty(1), np.empty(n2), np.empty((9, n2)), np.empty(n2, dtype=np.bool_))
-    so = (np.empty((nw, 6)), np.empty((nw, 6)), np.empty((4, nw)), np.empty((3, nw)),
-          np.empty((2, nw), dtype=np.bool_), np.empty((nw, 2)), np.empty((nw, 4, nv)),
-          np.empty((nv, nv)), np.empty((nv, nv)), np.empty((nw, nv)), np.empty((nw, nv)),
-          np.empty((nw, 6, 5)), np.empty((6, 6)), np.empty((6, 4)), np.empty((6, 4)),
-          np.empty(6), np.empty(6), np.empty(3), np.empty((nv, 4)))
-    ac = (np.empty(nw), np.empty(nw), np.empty(nw), np.empty(nw), np.zeros(nq), np.empty(ns),
-          np.empty(ns), np.empty(ns), np.empty(ns), np.zeros(6), np.zeros(nv), np.zeros(nv))
-    im = (np.empty(nv), np.empty((nv, nv)), np.empty((nv, nv)), np.empty(nv),
-          np.empty((nv, nv)), np.empty(nv), np.empty(nv), np.zeros(nw, dtype=np.bool_),
-          np.empty((nv, nv)), np.empty((nv, nv)), np.empty(nv), np.empty(nv), np.empty(3),
-          np.empty(4), np.empty(nq), np.empty(4), np.empty((nw, 6)), np.empty(4),
-          np.empty(nw, dtype=np.bool_))
-    return cmd, ev, fo, so, ac, im
+    o = 0
+    b = 0
+    cw, o = _t1(wf, o, nw)
+    cs, o = _t1(wf, o, ns)
+    lv, o = _t1(wf, o, 2)
+    lr, o = _t1(wf, o, 2)
+    hd, o = _t1(wf, o, 2)
+    angs, o = _t1(wf, o, ns)
+    tmp, o = _t1(wf, o, ns)
+    cmd = (cw, cs, lv, lr, hd, angs, tmp)
+    v0, o = _t1(wf, o, 3)
+    w0, o = _t1(wf, o, 3)
+    qd, o = _t1(wf, o, nq)
+    tws, o = terms_views(wf, o, nb, nqf, nq, nw)
+    hdg, o = _t2(wf, o, nw, 3)
+    vec, o = _t2(wf, o, 4, nw)
+    v3, o = _t3(wf, o, 4, nw, 3)
+    frame, o = _t3(wf, o, nw, 3, 3)
+    inside, b = _t1(wb, b, nw)
+    z, o = _t1(wf, o, nw)
+    v_c, o = _t2(wf, o, nw, 3)
+    spin, o = _t1(wf, o, nw)
+    axles, o = _t2(wf, o, nw, 3)
+    z2, o = _t1(wf, o, n2)
+    mo, o = _t2(wf, o, 4, nw)
+    ev = (v0, w0, qd, tws, hdg, vec, v3, frame, inside, z, v_c, spin, axles, z2, mo)
+    s2, o = _t1(wf, o, n2)
+    b2, o = _t1(wf, o, n2)
+    d2, o = _t1(wf, o, n2)
+    ss2, o = _t1(wf, o, n2)
+    f, o = _t2(wf, o, 9, n2)
+    cl, b = _t1(wb, b, n2)
+    ftw, o = _t2(wf, o, 9, n2)
+    cl2, b = _t1(wb, b, n2)
+    wbar, o = _t1(wf, o, 1)
+    zz2, o = _t1(wf, o, n2)
+    fp, o = _t2(wf, o, 9, n2)
+    clp, b = _t1(wb, b, n2)
+    fo = (s2, b2, d2, ss2, f, cl, ftw, cl2, wbar, zz2, fp, clp)
+    wc, o = _t2(wf, o, nw, 6)
+    ww, o = _t2(wf, o, nw, 6)
+    parts, o = _t2(wf, o, 4, nw)
+    aux, o = _t2(wf, o, 3, nw)
+    flags, b = _t2(wb, b, 2, nw)
+    stick, o = _t2(wf, o, nw, 2)
+    U, o = _t3(wf, o, nw, 4, nv)
+    C, o = _t2(wf, o, nv, nv)
+    Kg, o = _t2(wf, o, nv, nv)
+    nJ, o = _t2(wf, o, nw, nv)
+    Kw, o = _t2(wf, o, nw, nv)
+    dWc, o = _t3(wf, o, nw, 6, 5)
+    W6, o = _t2(wf, o, 6, 6)
+    dW, o = _t2(wf, o, 6, 4)
+    dWr, o = _t2(wf, o, 6, 4)
+    bz, o = _t1(wf, o, 6)
+    gw, o = _t1(wf, o, 6)
+    dwu, o = _t1(wf, o, 3)
+    Ms, o = _t2(wf, o, nv, 4)
+    so = (wc, ww, parts, aux, flags, stick, U, C, Kg, nJ, Kw, dWc, W6, dW, dWr, bz, gw, dwu, Ms)
+    w_rel, o = _t1(wf, o, nw)
+    integ, o = _t1(wf, o, nw)
+    tau_w, o = _t1(wf, o, nw)
+    damp_w, o = _t1(wf, o, nw)
+    tau, o = _t1(wf, o, nq)
+    tau_s, o = _t1(wf, o, ns)
+    stiff_s, o = _t1(wf, o, ns)
+    damp_s, o = _t1(wf, o, ns)
+    ref, o = _t1(wf, o, ns)
+    bw, o = _t1(wf, o, 6)
+    D, o = _t1(wf, o, nv)
+    K, o = _t1(wf, o, nv)
+    ac = (w_rel, integ, tau_w, damp_w, tau, tau_s, stiff_s, damp_s, ref, bw, D, K)
+    fgen, o = _t1(wf, o, nv)
+    A, o = _t2(wf, o, nv, nv)
+    Kt, o = _t2(wf, o, nv, nv)
+    v_new, o = _t1(wf, o, nv)
+    Mi, o = _t2(wf, o, nv, nv)
+    rhs_i, o = _t1(wf, o, nv)
+    dv_i, o = _t1(wf, o, nv)
+    rising, b = _t1(wb, b, nw)
+    A2, o = _t2(wf, o, nv, nv)
+    K2, o = _t2(wf, o, nv, nv)
+    rhs, o = _t1(wf, o, nv)
+    dv, o = _t1(wf, o, nv)
+    pos_n, o = _t1(wf, o, 3)
+    quat_n, o = _t1(wf, o, 4)
+    q_n, o = _t1(wf, o, nq)
+    stats, o = _t1(wf, o, 4)
+    Wr, o = _t2(wf, o, nw, 6)
+    du, o = _t1(wf, o, 4)
+    held, b = _t1(wb, b, nw)
+    im = (fgen, A, Kt, v_new, Mi, rhs_i, dv_i, rising, A2, K2, rhs, dv, pos_n, quat_n, q_n, stats,
+          Wr, du, held)
+    return (cmd, ev, fo, so, ac, im), o, b

@@ -221,12 +221,14 @@ class BatchSimulator:
         K = len(sims)
         nth = max(1, min(self.threads, K))
         if nth == 1:
-            run_batch(0, K, *rest)
+            run_batch(0, K, *rest, *p.workspace())
         else:
-            # disjoint rollout ranges in parallel: each call releases the GIL
+            # disjoint rollout ranges in parallel, each with its own workspace: each call
+            # releases the GIL
             cuts = [round(i * K / nth) for i in range(nth + 1)]
             with ThreadPoolExecutor(max_workers=nth) as ex:
-                futs = [ex.submit(run_batch, cuts[i], cuts[i + 1], *rest) for i in range(nth)]
+                futs = [ex.submit(run_batch, cuts[i], cuts[i + 1], *rest, *p.workspace())
+                        for i in range(nth)]
                 for f in futs:
                     f.result()
         for k, s in enumerate(sims):

@@ -21,6 +21,7 @@ with :class:`terrasim_ros.core.batch.BatchSimulator`.  Units SI.
 from __future__ import annotations
 
 import math
+from operator import attrgetter, is_ as _is
 
 import numpy as np
 
@@ -48,6 +49,9 @@ _state_views = _py(_lay.state_views)
 _buffer_views = _py(_lay.buffer_views)
 _state_size = _py(_lay.state_size)
 _buffer_size = _py(_lay.buffer_size)
+_workspace = _py(_lay.workspace)
+_terms_views = _py(_lay.terms_views)
+_terms_size = _py(_lay.terms_size)
 
 
 def available(sim, *, settling: bool = False) -> bool:
@@ -131,12 +135,20 @@ def _pack(sim):
 class Packed:
     """The flat kernel arguments of a simulator's description (``core._step_layout``):
     ``df``, ``di``, the terrain's ``heights``; the sizes ``nw``, ``ns``, ``nq``,
-    ``nv``; the state and buffer lengths ``n_state``, ``n_buf``; offsets in the
-    buffer of the normal-force row (``fn0``), the holding-torque row (``hold0``)
-    and ``C`` (``c0``)."""
+    ``nv``; the state and buffer lengths ``n_state``, ``n_buf``; offsets of the
+    scalars ``sc`` in the state (``sc0``) and in the buffer of the normal-force
+    row (``fn0``), the holding-torque row (``hold0``) and ``C`` (``c0``); the
+    workspace sizes ``n_wf``, ``n_wb`` and this simulator's workspace ``wf``, ``wb``."""
 
-    __slots__ = ('df', 'di', 'heights', 'nw', 'ns', 'nq', 'nv', 'n_state', 'n_buf', 'fn0',
-                 'hold0', 'c0')
+    __slots__ = ('df', 'di', 'heights', 'nw', 'ns', 'nq', 'nv', 'n_state', 'n_buf', 'sc0', 'fn0',
+                 'hold0', 'c0', 'n_wf', 'n_wb', 'wf', 'wb')
+
+    def workspace(self):
+        """A fresh workspace ``(wf, wb)`` (one per thread that steps)."""
+        return np.zeros(self.n_wf), np.zeros(self.n_wb, dtype=np.bool_)
+
+
+_BIG = 1 << 20      # more than any workspace needs (checked)
 
 
 def _flatten(sim, tuples) -> Packed:
@@ -176,35 +188,103 @@ def _flatten(sim, tuples) -> Packed:
     p.n_state = int(_state_size(p.nw, p.ns, p.nq, p.nv))
     p.n_buf = int(_buffer_size(p.nw, p.ns, p.nv))
     # offsets of the fields Python reads or seeds: the views of an index ramp
+    p.sc0 = int(_state_views(np.arange(p.n_state, dtype=np.float64), p.nw, p.ns, p.nq,
+                             p.nv)[15][0])
     *_, f, C = _buffer_views(np.arange(p.n_buf, dtype=np.float64), p.nw, p.ns, p.nv)
     p.fn0, p.hold0, p.c0 = int(f[0, 0]), int(f[10, 0]), int(C[0, 0])
+    # workspace sizes: the views of a large enough pair of arrays
+    nb, nqf = items[0].shape[0], items[8].shape[0]
+    big_f, big_b = np.zeros(_BIG), np.zeros(_BIG, dtype=np.bool_)
+    _, p.n_wf, p.n_wb = _workspace(big_f, big_b, nb, nqf, p.nq, p.nw, p.ns)
+    if (max(p.n_wf, p.n_wb) >= _BIG
+            or _terms_views(big_f, 0, nb, nqf, p.nq, p.nw)[1] != _terms_size(nb, nqf, p.nq, p.nw)):
+        raise RuntimeError('compiled.pack: workspace layout inconsistent')
+    p.wf, p.wb = p.workspace()
     return p
 
 
 _STATE_INDEX = {s: float(i) for i, s in enumerate(STATES)}
 
 
+#: The simulator's state arrays in the order of the state vector (``v`` as its three
+#: parts, ``lstate`` as its four), as attribute paths from the simulator.
+_FIELDS = ('_state.base_position', '_state.base_quaternion', '_state.q',
+           '_state.base_linear_velocity', '_state.base_angular_velocity', '_state.qdot',
+           '_motors.integral', '_servos.reference', '_soilc.z_max', '_soilc.f_max',
+           '_soilc.anchor', '_slip_eff', '_skid_eff', '_dir_eff', '_slip_t', '_dir_t', '_slip_z',
+           '_cmd_w', '_cmd_s', '_limiter.value', '_limiter.rate', '_limiter.target', '_heading',
+           '_f_ext')
+_fields = attrgetter(*_FIELDS)
+
+
+def _setter(path):
+    owner, _, name = path.rpartition('.')
+    get = attrgetter(owner) if owner else (lambda sim: sim)
+    return lambda sim, value: setattr(get(sim), name, value)
+
+
+_SET = tuple(_setter(f) for f in _FIELDS)
+
+
+def _scalars(sim) -> tuple:
+    """The state vector's ``sc`` (see ``_step_kernel.step_once``)."""
+    mob = sim._mobility
+    return (1.0 if sim._split else 0.0, sim._w_bar, sim._energy, mob._stall, mob._slide,
+            _STATE_INDEX[mob.state], 1.0 if sim._twist_mode else 0.0,
+            1.0 if sim._raw_steering else 0.0, 1.0 if sim._settling else 0.0, 0.0)
+
+
 def gather(sim, p: Packed) -> np.ndarray:
     """The kernel's state vector ``S`` of ``sim`` (a fresh array; layout
     ``_step_layout.state_views``)."""
-    st = sim._state
-    sc0 = sim._soilc
-    li = sim._limiter
-    mob = sim._mobility
-    S = np.concatenate((
-        st.base_position, st.base_quaternion, st.q, st.base_linear_velocity,
-        st.base_angular_velocity, st.qdot, sim._motors.integral, sim._servos.reference,
-        sc0.z_max, sc0.f_max, np.ravel(sc0.anchor), sim._slip_eff, sim._skid_eff, sim._dir_eff,
-        sim._slip_t, sim._dir_t, sim._slip_z,
-        (1.0 if sim._split else 0.0, sim._w_bar, sim._energy, mob._stall, mob._slide,
-         _STATE_INDEX[mob.state], 1.0 if sim._twist_mode else 0.0,
-         1.0 if sim._raw_steering else 0.0, 1.0 if sim._settling else 0.0, 0.0),
-        sim._cmd_w, sim._cmd_s, li.value, li.rate, li.target, sim._heading, sim._f_ext),
-        dtype=np.float64)
+    f = _fields(sim)
+    S = np.concatenate(f[:10] + (np.ravel(f[10]),) + f[11:17] + (_scalars(sim),) + f[17:],
+                       dtype=np.float64)
     if S.shape[0] != p.n_state:
         raise RuntimeError(f'compiled.gather: state of {S.shape[0]} numbers, the layout '
                            f'has {p.n_state}')
     return S
+
+
+class _Resident:
+    """A state vector whose views are the simulator's state arrays (installed by
+    :func:`write_back`): while they are, the vector *is* the state and the next call
+    need not gather it (:func:`_state`).  Copies (deepcopy, pickle) drop it: a copy's
+    arrays are views of nothing."""
+
+    __slots__ = ('S', 'views', 'p')
+
+    def __deepcopy__(self, memo):
+        return None
+
+    def __reduce__(self):
+        return _gone, ()
+
+
+def _gone():
+    return None
+
+
+def _state(sim, p: Packed):
+    """``(S, live)``: the resident state vector if the simulator's arrays are still its
+    views (``live``; an array the Python side replaced since, e.g. a new command, is
+    copied into its place and the view put back), else a fresh one from
+    :func:`gather`; the scalars are written in either case."""
+    res = sim.__dict__.get('_kres')
+    if res is None or res.p is not p:
+        return gather(sim, p), False
+    cur = _fields(sim)
+    views = res.views
+    if not all(map(_is, cur, views)):
+        for i, (a, b) in enumerate(zip(cur, views)):
+            if a is not b:
+                if type(a) is not np.ndarray or a.shape != b.shape:
+                    return gather(sim, p), False
+                b[...] = a
+                _SET[i](sim, b)
+    S = res.S
+    S[p.sc0:p.sc0 + 10] = _scalars(sim)
+    return S, True
 
 
 def buffer(sim, p: Packed) -> np.ndarray:
@@ -276,35 +356,27 @@ def _info(nw, ns, vec, v3, frame, inside, w, f):
                 z=con.sinkage, z_eff=f[7, :nw], w_rel=f[8, :nw], tau_s=f[9, :ns])
 
 
-def write_back(sim, S, done: int, B, p: Packed) -> None:
-    """Install the state the kernel advanced by ``done`` (> 0) steps: the simulator's
-    state arrays become views of ``S`` (the run's own: :func:`gather` or a copy of a
-    batch row), its last step views of ``B`` (made read-only here)."""
+def write_back(sim, S, done: int, B, p: Packed, live: bool = False) -> None:
+    """Install the state the kernel advanced by ``done`` (> 0) steps: unless ``live``
+    (``S`` is already the simulator's state, :func:`_state`) the simulator's state
+    arrays become views of ``S`` (the run's own: :func:`gather` or a copy of a batch
+    row); the last step's fields become read-only views of ``B``."""
     (pos, quat, q, v, integral, sref, zm, fm, an, se, ke, de, slt, dit, sz, sc, cw, cs,
-     lstate, _fe) = _state_views(S, p.nw, p.ns, p.nq, p.nv)
-    sc0 = sim._soilc
-    sc0.z_max, sc0.f_max, sc0.anchor = zm, fm, an
-    sim._slip_eff, sim._skid_eff, sim._dir_eff, sim._slip_t, sim._dir_t, sim._slip_z = \
-        se, ke, de, slt, dit, sz
-    sim._cmd_w, sim._cmd_s = cw, cs
-    st = sim._state
-    st.base_position = pos
-    st.base_quaternion = quat
-    st.q = q
-    st.base_linear_velocity = v[:3]
-    st.base_angular_velocity = v[3:6]
-    st.qdot = v[6:]
-    sim._motors.integral = integral
-    sim._servos.reference = sref
+     lstate, fe) = _state_views(S, p.nw, p.ns, p.nq, p.nv)
+    if not live:
+        views = (pos, quat, q, v[:3], v[3:6], v[6:], integral, sref, zm, fm, an, se, ke, de, slt,
+                 dit, sz, cw, cs, lstate[0:2], lstate[2:4], lstate[4:6], lstate[6:8], fe)
+        for put, a in zip(_SET, views):
+            put(sim, a)
+        res = _Resident()
+        res.S, res.views, res.p = S, views, p
+        sim._kres = res
     split, w_bar, energy, stall, slide, mstate = sc[:6].tolist()
     sim._split = bool(split)
     sim._w_bar = w_bar
     sim._energy = energy
     mob = sim._mobility
     mob._stall, mob._slide, mob.state = stall, slide, STATES[int(mstate)]
-    li = sim._limiter
-    li.value, li.rate, li.target = lstate[0:2], lstate[2:4], lstate[4:6]
-    sim._heading = lstate[6:8]
     sim._steps += done
     sim._time = sim._steps * sim.dt
     nw, nv = p.nw, p.nv
@@ -324,12 +396,12 @@ def settle(sim, n_max: int, n_min: int, keep: float):
     goes on with the reference loop from step ``done``)."""
     from terrasim_ros.core._step_kernel import settle_steps
     p = pack(sim)
-    S = gather(sim, p)
+    S, live = _state(sim, p)
     B = buffer(sim, p)
     code, k, conv = settle_steps(int(n_max), int(n_min), float(keep), p.df, p.di, p.heights,
-                                 sim._prm, _tm._soil_params(sim.soil), S, B)
+                                 sim._prm, _tm._soil_params(sim.soil), S, B, p.wf, p.wb)
     if k:
-        write_back(sim, S, k, B, p)
+        write_back(sim, S, k, B, p, live)
     return k, bool(conv), int(code)
 
 
@@ -340,10 +412,10 @@ def run(sim, n: int):
     reference path)."""
     from terrasim_ros.core._step_kernel import run_steps
     p = pack(sim)
-    S = gather(sim, p)
+    S, live = _state(sim, p)
     B = buffer(sim, p)
     code, k = run_steps(int(n), p.df, p.di, p.heights, sim._prm, _tm._soil_params(sim.soil), S,
-                        B)
+                        B, p.wf, p.wb)
     if k:
-        write_back(sim, S, k, B, p)
+        write_back(sim, S, k, B, p, live)
     return k, code
