@@ -361,9 +361,9 @@ def write_back(sim, S, done: int, B, p: Packed, live: bool = False) -> None:
     (``S`` is already the simulator's state, :func:`_state`) the simulator's state
     arrays become views of ``S`` (the run's own: :func:`gather` or a copy of a batch
     row); the last step's fields become read-only views of ``B``."""
-    (pos, quat, q, v, integral, sref, zm, fm, an, se, ke, de, slt, dit, sz, sc, cw, cs,
-     lstate, fe) = _state_views(S, p.nw, p.ns, p.nq, p.nv)
     if not live:
+        (pos, quat, q, v, integral, sref, zm, fm, an, se, ke, de, slt, dit, sz, _sc, cw, cs,
+         lstate, fe) = _state_views(S, p.nw, p.ns, p.nq, p.nv)
         views = (pos, quat, q, v[:3], v[3:6], v[6:], integral, sref, zm, fm, an, se, ke, de, slt,
                  dit, sz, cw, cs, lstate[0:2], lstate[2:4], lstate[4:6], lstate[6:8], fe)
         for put, a in zip(_SET, views):
@@ -371,8 +371,8 @@ def write_back(sim, S, done: int, B, p: Packed, live: bool = False) -> None:
         res = _Resident()
         res.S, res.views, res.p = S, views, p
         sim._kres = res
-    split, w_bar, energy, stall, slide, mstate = sc[:6].tolist()
-    sim._split = bool(split)
+    split, w_bar, energy, stall, slide, mstate = S[p.sc0:p.sc0 + 6].tolist()
+    sim._split = split != 0.0
     sim._w_bar = w_bar
     sim._energy = energy
     mob = sim._mobility
@@ -380,12 +380,13 @@ def write_back(sim, S, done: int, B, p: Packed, live: bool = False) -> None:
     sim._steps += done
     sim._time = sim._steps * sim.dt
     nw, nv = p.nw, p.nv
-    # writable copies for the reference path (its kernels take them as arguments)
+    # a writable copy: the reference path's kernels take it as an argument (C it
+    # recomputes before use)
     sim._fn_prev = B[p.fn0:p.fn0 + nw].copy()
-    sim._C = B[p.c0:p.c0 + nv * nv].reshape(nv, nv).copy()
     if sim._settling:
         sim._hold = B[p.hold0:p.hold0 + nw].copy()
     B.flags.writeable = False
+    sim._C = B[p.c0:p.c0 + nv * nv].reshape(nv, nv)
     sim._last = LastStep(p, B)
 
 
