@@ -13,7 +13,12 @@ import numpy as np
 
 from terrasim_ros.core import _dynamics_kernels as _dk
 from terrasim_ros.core._numba import HAVE_NUMBA, jit
+from terrasim_ros.core._numba import drop_stale_cache as _drop_stale_cache
+from terrasim_ros.core import _step_layout
 from terrasim_ros.core._step_layout import terms_size, terms_views
+
+# the terms kernel inlines _dynamics_kernels and _step_layout: a change there must recompile it
+_drop_stale_cache(__file__, [_dk.__file__, _step_layout.__file__])
 
 __all__ = ['HAVE_NUMBA', 'terms_kernel', 'terms_into']
 

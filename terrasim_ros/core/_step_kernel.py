@@ -29,11 +29,19 @@ import math
 
 from terrasim_ros.core._numba import HAVE_NUMBA, numba
 from terrasim_ros.core._numba import jit as _jit
+from terrasim_ros.core._numba import drop_stale_cache as _drop_stale_cache
+from terrasim_ros.core import (_contact_kernels, _dynamics_kernels, _dynamics_terms_kernel,
+                               _engine_kernels, _step_layout, _terramechanics_kernels)
+
+# the step inlines the kernels of these modules: a change to them must recompile it
+_drop_stale_cache(__file__, [m.__file__ for m in (
+    _contact_kernels, _dynamics_kernels, _dynamics_terms_kernel, _engine_kernels,
+    _step_layout, _terramechanics_kernels)])
 from terrasim_ros.core._contact_kernels import contacts_kernel
 from terrasim_ros.core._dynamics_terms_kernel import terms_into
 from terrasim_ros.core._engine_kernels import (commit_kernel, contact_motion_kernel,
-                                               implicit_into, integrate_kernel, lu_solve,
-                                               motor_kernel, soil_terms_into)
+                                               implicit_into, integrate_kernel, motor_kernel,
+                                               soil_terms_into, active_set_into)
 from terrasim_ros.core._step_layout import buffer_views, state_views, unpack, workspace
 from terrasim_ros.core._terramechanics_kernels import forces_kernel, motion_kernel
 
@@ -172,7 +180,7 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
      Ms) = ws[3]
     w_rel, integ, tau_w, damp_w, tau, tau_s, stiff_s, damp_s, ref, bw, D, K = ws[4]
     (fgen, A, Kt, v_new, Mi, rhs_i, dv_i, rising, A2, K2, rhs, dv, pos_n, quat_n, q_n, stats, Wr,
-     du, held) = ws[5]
+     du, held, ku_a, cu_a, gov, tau_gov, d_gov) = ws[5]
     # ---- command stage (Simulator._step_once: limiter, twist mapping)
     for k in range(nw):
         cw[k] = cmd_w[k]
@@ -305,41 +313,15 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         return 5
     # plastic soil, loading -> unloading within the step (step.advance)
     z_eff = z2[:nw]
-    fn_a = parts[2]
-    anyr = False
-    for i in range(nw):
-        rising[i] = False
-        if flags[0, i]:
-            s = 0.0
-            for p in range(nv):
-                s += nJ[i, p] * v_new[p]
-            if s > 0.0:
-                rising[i] = True
-                anyr = True
-    if anyr:
-        for p in range(nv):
-            for qq in range(nv):
-                A2[p, qq] = A[p, qq]
-                K2[p, qq] = Kt[p, qq]
-        for i in range(nw):
-            if rising[i]:
-                ku = prm[1] * fn_a[i] / z_eff[i]
-                cu = 2.0 * prm[2] * math.sqrt(ku * mw[i])
-                for p in range(nv):
-                    for qq in range(nv):
-                        o = nJ[i, p] * nJ[i, qq]
-                        dk = ku * o - Kw[i, p] * nJ[i, qq]
-                        K2[p, qq] += dk
-                        A2[p, qq] += dt * dt * dk + dt * cu * o
-        for p in range(nv):
-            s = 0.0
-            for qq in range(nv):
-                s += K2[p, qq] * v[qq]
-            rhs[p] = dt * (fgen[p] - dt * s)
-        if lu_solve(A2, rhs, dv):
-            return 13
-        for p in range(nv):
-            v_new[p] = v[p] + dv[p]
+    # and the motor speed governor (active_set_kernel)
+    if active_set_into(A, Kt, fgen, v, dt, flags[0], nJ, Kw, parts[2], z_eff, mw, prm[1],
+                       prm[2], wheel_dof, tau_w, damp_w, max_speed, max_torque, kc[7],
+                       not settling, v_new, rising, ku_a, cu_a, gov, tau_gov, d_gov, A2, K2, rhs,
+                       dv):
+        return 13
+    for k in range(nw):
+        if gov[k]:
+            tau_w[k] = tau_gov[k]
     code = integrate_kernel(pos, quat, q, v_new, dt, wheel_dof, speed_limit, pos_n, quat_n, q_n,
                             stats)
     if code == 1:
@@ -380,7 +362,13 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         for j in range(6):
             t = dWc[i, j, 0] * du[0] + dWc[i, j, 1] * du[1] + dWc[i, j, 2] * du[2] \
                 + dWc[i, j, 3] * du[3]
-            Wr[i, j] += t + dWc[i, j, 4] * dz
+            if rising[i]:
+                # on its elastic line in the re-solve (step.applied_wrench)
+                if j == 2:
+                    t += ku_a[i] * dz - cu_a[i] * du[2]
+            else:
+                t += dWc[i, j, 4] * dz
+            Wr[i, j] += t
     # snapshot fields of this step (before the commit changes the slip states)
     for i in range(nw):
         for a in range(4):

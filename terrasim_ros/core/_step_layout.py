@@ -330,6 +330,11 @@ def workspace(wf, wb, nb, nqf, nq, nw, ns):
     Wr, o = _t2(wf, o, nw, 6)
     du, o = _t1(wf, o, 4)
     held, b = _t1(wb, b, nw)
+    ku_a, o = _t1(wf, o, nw)
+    cu_a, o = _t1(wf, o, nw)
+    gov, b = _t1(wb, b, nw)
+    tau_gov, o = _t1(wf, o, nw)
+    d_gov, o = _t1(wf, o, nw)
     im = (fgen, A, Kt, v_new, Mi, rhs_i, dv_i, rising, A2, K2, rhs, dv, pos_n, quat_n, q_n, stats,
-          Wr, du, held)
+          Wr, du, held, ku_a, cu_a, gov, tau_gov, d_gov)
     return (cmd, ev, fo, so, ac, im), o, b
