@@ -122,10 +122,14 @@ def test_published_transient_slip_lags_the_instantaneous_one(sim_run):
     inst = sim_run['inst']
     assert np.abs(pub[:5] - inst[:5]).max() > 1e-2
     window = slice(TICKS // 2 - 15, TICKS // 2)
-    # a lag keeps the mean of a stationary signal and smooths its fluctuations
+    # a lag keeps the mean of a stationary signal and smooths its fluctuations;
+    # the window still holds the tail of the start-up transient (a slow drift),
+    # so the fluctuations are the second differences (a drift's are ~0): with the
+    # first ones a lag that trails a drift looked rougher (wheel 2, 7.6e-4
+    # against 6.3e-4, after the engine's active-set re-solve changed the start-up)
     np.testing.assert_allclose(pub[window].mean(axis=0), inst[window].mean(axis=0), atol=5e-3)
-    assert (np.std(np.diff(pub[window], axis=0), axis=0) <
-            np.std(np.diff(inst[window], axis=0), axis=0)).all()
+    assert (np.std(np.diff(pub[window], n=2, axis=0), axis=0) <
+            np.std(np.diff(inst[window], n=2, axis=0), axis=0)).all()
 
 
 def test_terrain_from_the_bag_marker_reproduces_the_dem():
