@@ -213,10 +213,24 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None,
                 futures[submit(c)] = c
             bar = _bar(len(pending), progress)
             queue = as_completed(list(futures))
+            lost = {}      # chunk start -> times its future came back lost, without an error
             for fut in queue:
                 chunk = futures.pop(fut)
                 if fut.status == 'finished':
                     rows = [r for r in fut.result() if r['run_key'] not in written]
+                elif (fut.status != 'error' and _no_exception(fut)
+                      and lost.get(chunk[0]['run_index'], 0) <= TASK_RETRIES):
+                    # lost with a killed worker (status 'lost'/'cancelled', no
+                    # exception): not a failure of the runs; submit them again
+                    k = chunk[0]['run_index']
+                    lost[k] = lost.get(k, 0) + 1
+                    fut.release()
+                    f = submit(chunk)
+                    futures[f] = chunk
+                    queue.add(f)
+                    say(f'a task of {len(chunk)} runs was lost with its worker '
+                        f'({fut.status}); submitting it again')
+                    continue
                 else:
                     try:
                         exc = fut.exception()
@@ -275,6 +289,15 @@ def run_sweep(spec: SweepSpec, out_dir, *, scheduler: str | None = None,
         f'({result.wall_s:.1f} s wall)\ntable: {path}'
         + ''.join(f'\nfigure: {p}' for p in result.figures))
     return result
+
+
+def _no_exception(fut) -> bool:
+    """True when a future that did not finish carries no exception (it was lost
+    or cancelled with its worker rather than failing)."""
+    try:
+        return fut.exception(timeout=0) is None
+    except Exception:  # noqa: BLE001 - cancelled / lost future, or not done yet
+        return True
 
 
 def _close(client, cluster):
