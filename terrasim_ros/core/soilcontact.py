@@ -174,11 +174,11 @@ class PlasticSoilContact:
     def commit(self, z, z_eff, fn_load, travel) -> None:
         """Update the memory after a step with sinkage ``z``, ``z_eff`` (m), the
         loading-curve normal force at ``z_eff`` (N) and the soil the wheel
-        passed, ``u dt`` (m, the speed scale times the step): loading moves the peak ``(z_max, F_max)``; the peak
-        force is the one the step carried there, ``max(F_max, F_load)``
-        (:meth:`plastic_normal`); travel relaxes it toward fresh soil at the
-        current sinkage (``z_max -> z``, ``F_max -> F_load``) over the
-        contact-patch length."""
+        passed, ``u dt`` (m, the speed scale times the step): loading moves the
+        peak ``(z_max, F_max)``; the peak force is the one the step carried
+        there, ``max(F_max, F_load)`` (:meth:`plastic_normal`); travel relaxes
+        it toward fresh soil at the current sinkage (``z_max -> z``, ``F_max ->
+        F_load``) over the contact-patch length."""
         normal = fn_load
         loading = z >= self.z_max
         z_new = np.maximum(z_eff, 0.0)
