@@ -74,22 +74,32 @@ def test_command_limit_parameters(tmp_path_factory, ros_env):
         pub = probe.publisher('/cmd_vel', Twist)
         cmd = Twist()
         cmd.linear.x = 0.5
-        t0 = None
-        speeds = []
+
+        def stamped():
+            """(sim time s, body speed m/s) of every odom message received so far."""
+            return [(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                     m.twist.twist.linear.x) for m in probe.messages('/odom')]
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             pub.publish(cmd)
             time.sleep(0.02)
-            msgs = probe.messages('/odom')
-            if msgs:
-                st = msgs[-1].header.stamp.sec + 1e-9 * msgs[-1].header.stamp.nanosec
-                t0 = st if t0 is None else t0
-                speeds.append((st - t0, msgs[-1].twist.twist.linear.x))
-                if st - t0 > 1.0:
-                    break
-        t, v = speeds[-1]
-        assert 0.5 < t < 5.0
-        assert v <= 0.2 * t + 0.05, speeds[-5:]        # ramped, not stepped to 0.5
+            moving = [(t, v) for t, v in stamped() if v > 0.005]
+            if moving and moving[-1][0] - moving[0][0] > 1.5:
+                break
+        # Judged on every odom message the probe got, by its stamp, from the first
+        # one that moves, so neither polling nor discovery delay (sim time runs ahead
+        # of the wall clock at real_time_factor 0) changes what is measured.  The ramp
+        # limits the wheels' rim speed, 0.2 m/s^2 from when the command arrived; on
+        # flat ground a driven body trails its rims, so its speed stays under the
+        # ramp (0.05 m/s of margin for the few steps before it moves 5 mm/s).  An
+        # unramped 0.5 m/s step passes 0.3 m/s within a few tenths of a second.
+        samples = stamped()
+        start = next(t for t, v in samples if v > 0.005)
+        window = [(t - start, v) for t, v in samples if start <= t <= start + 1.5]
+        assert window[-1][0] > 1.0, window[-5:]
+        over = [(t, v) for t, v in window if v > 0.2 * t + 0.05]
+        assert not over, over[:5]                       # ramped, not stepped to 0.5
+        assert window[-1][1] > 0.15, window[-5:]        # ... and it did accelerate
     finally:
         gen.close()
 
