@@ -548,3 +548,32 @@ def test_raw_step_to_max_speed_does_not_carry_a_light_wheel_through_the_governor
         peak = max(peak, float(np.max(np.abs(sim.snapshot().wheel_speeds) / limit)))
     # at most the governor line's 2 % under the rolling load, and the wheels did get there
     assert 0.95 < peak <= 1.02
+
+
+@pytest.mark.parametrize('compiled', [True, False])
+def test_raw_reversal_at_speed_stays_within_max_speed(compiled):
+    """rocker_bogie_6w rolling at 0.8 max_speed, then a raw wheel-speed step to
+    -max_speed on one side (a turn-in-place reversal, stress seed 145): the
+    saturated law alone would throw a light wheel to -14 rad/s within a step,
+    the governor's +max_torque piece there back up; the re-solve has to find the
+    governor line between them (it cycled and kept -1.198 max_speed, via a
+    substep retry, before)."""
+    sim = Simulator('rocker_bogie_6w', 'hit_lss1', 'flat', compiled=compiled)
+    sim.reset(0.5, 0.5, 0.0)
+    limit = np.array([w.max_speed for w in sim.model.wheels])
+    sim.set_wheel_speeds(0.8 * limit)
+    sim.step(400)
+    assert np.all(sim.snapshot().wheel_speeds > 0.7 * limit)
+    right = np.array([1.0, -1.0] * (sim.nw // 2))        # wheels 1, 3, 5 reverse
+    sim.set_wheel_speeds(right * limit)
+    peak = 0.0
+    for _ in range(200):
+        sim.step(1)
+        peak = max(peak, float(np.max(np.abs(sim.snapshot().wheel_speeds) / limit)))
+        # the reported motor torques are the applied ones, within the motors' limits
+        assert np.all(np.abs(sim.snapshot().motor_torques) <= 60.0 + 1e-9)
+    # the governor line has a finite slope (max_torque over 10 % of max_speed):
+    # the reversal's reaction through the bogies back-drives a braking wheel 2.7 %
+    # past max_speed for two steps (the motor brakes at 16 N m)
+    assert 0.95 < peak <= 1.03
+    assert sim.substep_retries == 0

@@ -188,67 +188,66 @@ def test_public_dynamics_fallback_path_gives_the_same_steps(monkeypatch):
         np.testing.assert_allclose(x, y, rtol=1e-7, atol=1e-7 * max(1.0, float(np.abs(x).max())))
 
 
-def _active_set_reference(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa, zeta,
-                          wheel_dof, tau_w, damp_w, max_speed, max_torque, band, governor, v_new):
-    """The active-set re-solve in numpy (np.linalg.solve): grow the set of loading
-    wheels that rise, put each motor on the piece of its governed torque law
-    active at its end-of-step speed, re-solve, until no choice changes."""
-    v_new = v_new.copy()
-    nw = len(fn)
-    rising = np.zeros(nw, dtype=bool)
-    seg = np.zeros(nw, dtype=int)
-    tg, dg = tau_w.copy(), damp_w.copy()
-    with np.errstate(divide='ignore', invalid='ignore'):   # wheels off the soil: unused
-        ku = kappa * fn / z_eff
-        cu = 2.0 * zeta * np.sqrt(ku * mw)
-    g = max_torque / (band * max_speed)
-    for _ in range(2 * nw + 2):
-        new = loading & ~rising & (nJ @ v_new > 0.0)
-        changed = new.any()
-        rising |= new
-        if governor:
-            w0, w1 = v[wheel_dof], v_new[wheel_dof]
-            t1 = tau_w - damp_w * (w1 - w0)
-            tol = 1e-9 * max_torque
-            hi = np.clip(g * (max_speed - w1), -max_torque, max_torque)
-            lo = np.clip(-g * (max_speed + w1), -max_torque, max_torque)
-            up, down = t1 > hi + tol, t1 < lo - tol
-            down &= ~up
-            up_line, down_line = g * (max_speed - w1) >= -max_torque, -g * (max_speed + w1) <= max_torque
-            piece = np.where(up, np.where(up_line, 1, 2), np.where(down, np.where(down_line, 3, 4), 0))
-            t_new = np.select([piece == 1, piece == 2, piece == 3, piece == 4],
-                              [g * (max_speed - w0), -max_torque, -g * (max_speed + w0), max_torque], tau_w)
-            d_new = np.select([piece == 1, piece == 3, piece == 2, piece == 4], [g, g, 0 * g, 0 * g], damp_w)
-            moved = piece != seg
-            seg = np.where(moved, piece, seg)
-            tg, dg = np.where(moved, t_new, tg), np.where(moved, d_new, dg)
-            changed = changed or moved.any()
-        if not changed:
-            break
-        A2, K2 = A.copy(), Kt.copy()
-        for k in np.flatnonzero(rising):
-            outer = np.outer(nJ[k], nJ[k])
-            dK = ku[k] * outer - np.outer(Kw[k], nJ[k])
-            K2 += dK
-            A2 += dt * dt * dK + dt * cu[k] * outer
-        rhs = dt * (fgen - dt * (K2 @ v))
-        for k in np.flatnonzero(seg != 0):
-            A2[wheel_dof[k], wheel_dof[k]] += dt * (dg[k] - damp_w[k])
-            rhs[wheel_dof[k]] += dt * (tg[k] - tau_w[k])
-        v_new = v + np.linalg.solve(A2, rhs)
-    return v_new, rising, seg != 0
+def _governed_torque(tau_w, damp_w, w0, w, g, max_speed, max_torque):
+    """The governed motor law ``clip(tau_w - damp_w (w - w0), lo(w), hi(w))`` (N m),
+    written out from actuators.py's definition."""
+    hi = np.clip(g * (max_speed - w), -max_torque, max_torque)
+    lo = np.clip(-g * (max_speed + w), -max_torque, max_torque)
+    return np.minimum(np.maximum(tau_w - damp_w * (w - w0), lo), hi)
 
 
-def test_active_set_kernel_matches_py_func_and_numpy(monkeypatch):
-    """The loading -> unloading and motor-governor re-solve against its py_func
-    and a numpy formulation, on the steps of the runs (the drop has rising
-    wheels; the raw wheel-speed step puts motors on their governor line)."""
+def _check_active_set(args, out):
+    """What the active-set re-solve's answer must satisfy, whatever order it took
+    its choices in: ``v_new`` solves the step's linear system with the rising
+    wheels on their unloading line and each governed motor on a linear form;
+    that form's torque at the end-of-step speed is the governed law's there; every
+    loading wheel whose contact point rises is in the rising set (and only
+    loading wheels are).  Returns (any rising, any governed)."""
+    (A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa, zeta, wheel_dof, tau_w,
+     damp_w, max_speed, max_torque, band, governor) = args[:20]
+    v_new, rising, ku, cu, gov, tau_gov, d_gov = out
+    assert not np.any(rising & ~loading)
+    assert not np.any(loading & ~rising & (nJ @ v_new > 1e-12))
+    k = kappa * fn[rising] / z_eff[rising]
+    np.testing.assert_allclose(ku[rising], k, rtol=1e-12)
+    np.testing.assert_allclose(cu[rising], 2.0 * zeta * np.sqrt(k * mw[rising]), rtol=1e-12)
+    A2, K2 = A.copy(), Kt.copy()
+    for w in np.flatnonzero(rising):
+        outer = np.outer(nJ[w], nJ[w])
+        dK = ku[w] * outer - np.outer(Kw[w], nJ[w])
+        K2 += dK
+        A2 += dt * dt * dK + dt * cu[w] * outer
+    rhs = dt * (fgen - dt * (K2 @ v))
+    t_used, d_used = np.where(gov, tau_gov, tau_w), np.where(gov, d_gov, damp_w)
+    A2[wheel_dof, wheel_dof] += dt * (d_used - damp_w)
+    rhs[wheel_dof] += dt * (t_used - tau_w)
+    res = A2 @ (v_new - v) - rhs
+    assert np.abs(res).max() <= 1e-9 * max(1.0, np.abs(rhs).max()), res
+    if governor:
+        w0, w1 = v[wheel_dof], v_new[wheel_dof]
+        g = max_torque / (band * max_speed)
+        law = _governed_torque(tau_w, damp_w, w0, w1, g, max_speed, max_torque)
+        applied = t_used - d_used * (w1 - w0)
+        np.testing.assert_allclose(applied, law, rtol=0, atol=1e-7 * max_torque.max())
+    else:
+        assert not gov.any()
+    return bool(rising.any()), bool(gov.any())
+
+
+def test_active_set_kernel_matches_py_func_and_obeys_its_laws(monkeypatch):
+    """The loading -> unloading and motor-governor re-solve against its py_func,
+    and its answers checked in numpy against the laws they must obey
+    (_check_active_set), on the steps of the runs (the drop has rising wheels;
+    the raw wheel-speed steps put motors on their governor pieces, the reversal
+    across several of them)."""
     calls = _record(monkeypatch, ['active_set_kernel'])
     for sim, n in _runs():
         sim.step(n)
     s = Simulator('rocker_bogie_6w', 'toyoura_slope', 'flat', compiled=False)
     s.reset(0.5, 0.5, 0.0)
     s.set_wheel_speeds(np.full(s.nw, 3.0))
+    s.step(20)
+    s.set_wheel_speeds(np.array([1.0, -1.0] * (s.nw // 2)))     # a raw reversal
     s.step(20)
     got = calls['active_set_kernel']
     assert len(got) >= 100
@@ -257,10 +256,7 @@ def test_active_set_kernel_matches_py_func_and_numpy(monkeypatch):
         _compare(ek.active_set_kernel, args)
         a = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
         assert ek.active_set_kernel(*a) == 0
-        v_ref, rising_ref, gov_ref = _active_set_reference(*args[:21])
-        np.testing.assert_array_equal(a[21], rising_ref)
-        np.testing.assert_array_equal(a[24], gov_ref)
-        np.testing.assert_allclose(a[20], v_ref, rtol=1e-10, atol=1e-12)
-        n_rising += int(rising_ref.any())
-        n_gov += int(gov_ref.any())
+        r, g = _check_active_set(args, a[20:27])
+        n_rising += r
+        n_gov += g
     assert n_rising >= 3 and n_gov >= 1

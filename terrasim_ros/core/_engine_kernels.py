@@ -80,7 +80,8 @@ def soil_terms_kernel(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f
     Outputs (written): ``wc`` (nw, 6) Eq. 30 wrench, contact frame; ``ww``
     (nw, 6) wrench at the wheel centre, inertial frame (Eq. 31); ``parts`` (4,
     nw) F_DP, F_S, F_N, M_R; ``aux`` (3, nw) plastic scale lam, blend weight
-    w, speed scale u (m/s); ``flags`` (2, nw) loading branch, anchor released;
+    w, speed scale u (m/s); ``flags`` (2, nw) loading branch (or held at the
+    elastic line's peak), anchor released;
     ``stick`` (nw, 2) the static-friction force before blending (N); ``U``
     (nw, 4, nv) contact-frame velocity map ((v_x, v_y, v_z) = A_e^T J_v, spin
     = y^T J_w); ``C`` (nv, nv) = -sum J^T B dW/du U; ``Kg`` (nv, nv) = sum
@@ -129,6 +130,7 @@ def soil_terms_into(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f_m
         mwi = mw[i]
         speed = 0.0
         wgt = 0.0
+        top = False
         for k in range(6):
             vx = vc[i, 0]
             vy = vc[i, 1]
@@ -158,6 +160,8 @@ def soil_terms_into(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f_m
                 k_u = kappa * fs_ / zs
                 cu = 2.0 * zeta * math.sqrt(k_u * mwi)
                 f_el = fs_ - k_u * (ze - zg) + cu * zdot
+                if k == 0:
+                    top = f_el >= fs_
                 f_el = min(max(f_el, 0.0), fs_)
                 fn5 = f_el
             elif ze > 0.0:
@@ -243,8 +247,12 @@ def soil_terms_into(vc, spin, z, frame, J, axle, f_n, f_dp, f_s, f_mr, f_mo, f_m
                 aux[1, i] = wgt
                 aux[2, i] = speed
                 # loading branch, or at its end (the perturbed-sinkage row, and so the
-                # stiffness of the implicit step, is on the loading curve)
-                flags[0, i] = (z[i] + dz >= zmax[i]) and (z[i] > 0.0) and (fn > 0.0)
+                # stiffness of the implicit step, is on the loading curve), or on
+                # the elastic line held at its peak F_pk by the damping: there too
+                # the step sees no stiffness, and a wheel that rises within it
+                # belongs on the line (active_set_kernel; stress seed 396: a wheel
+                # held at 387 N flew up 0.19 mm in one step and lost its contact)
+                flags[0, i] = (((z[i] + dz >= zmax[i]) and (z[i] > 0.0)) or top) and (fn > 0.0)
                 flags[1, i] = (wgt >= 1.0) or (ze <= 0.0)
             # wrench about the wheel centre, contact frame: (F, M_O, -M_R, M_S)
             W6[k, 0] = fdp
@@ -498,28 +506,80 @@ def lu_solve(A, b, x):
 
 @_jit
 def _governor_segment(tau_w, damp_w, w0, w1, g, ms, tm):
-    """The piece of wheel motor torque law that holds at the end of the step.
+    """The piece of wheel motor torque law that holds at ``w1`` (rad/s).
 
-    The motor gives ``clip(tau_w - damp_w (w - w0), lo(w), hi(w))`` with the
-    governor limits ``hi(w) = clip(g (ms - w), -tm, tm)``, ``lo(w) = clip(-g (ms
-    + w), -tm, tm)``; at ``w1`` one of five pieces is active: 0 the law of the
-    start of the step (``tau_w``, ``damp_w``), 1 the upper line, 2 the upper
-    limit at ``-tm``, 3 the lower line, 4 the lower limit at ``+tm``.  Returns
-    ``(piece, torque at w0 of its linear form, its damping)``.
+    The motor gives ``T(w) = clip(tau_w - damp_w (w - w0), lo(w), hi(w))`` with
+    the governor limits ``hi(w) = clip(g (ms - w), -tm, tm)``, ``lo(w) =
+    clip(-g (ms + w), -tm, tm)``: a continuous, non-increasing function of the
+    wheel speed ``w`` made of five linear forms: 0 the law of the start of the
+    step (``tau_w``, ``damp_w``), 1 the upper line ``g (ms - w)``, 2 the constant
+    ``-tm``, 3 the lower line ``-g (ms + w)``, 4 the constant ``+tm`` (a limit
+    clipped at ``-tm`` or ``+tm`` is form 2 or 4, whichever limit it is).
+    Returns ``(form, its torque at w0 (N m), its damping -dT/dw (N m s/rad))``.
     """
     tol = 1e-9 * tm
     t1 = tau_w - damp_w * (w1 - w0)
-    hi = min(max(g * (ms - w1), -tm), tm)
-    lo = min(max(-g * (ms + w1), -tm), tm)
-    if t1 > hi + tol:
-        if g * (ms - w1) >= -tm:
-            return 1, g * (ms - w0), g
-        return 2, -tm, 0.0
-    if t1 < lo - tol:
-        if -g * (ms + w1) <= tm:
-            return 3, -g * (ms + w0), g
+    up_line = g * (ms - w1)
+    down_line = -g * (ms + w1)
+    if t1 > min(max(up_line, -tm), tm) + tol:
+        line = up_line
+        form = 1
+    elif t1 < min(max(down_line, -tm), tm) - tol:
+        line = down_line
+        form = 3
+    else:
+        return 0, tau_w, damp_w
+    if line > tm:
         return 4, tm, 0.0
-    return 0, tau_w, damp_w
+    if line < -tm:
+        return 2, -tm, 0.0
+    if form == 1:
+        return 1, g * (ms - w0), g
+    return 3, -g * (ms + w0), g
+
+
+@_jit
+def _governor_form(form, tau_w, damp_w, w0, g, ms, tm):
+    """Form ``form`` of :func:`_governor_segment`: ``(torque at w0, damping)``."""
+    if form == 1:
+        return g * (ms - w0), g
+    if form == 2:
+        return -tm, 0.0
+    if form == 3:
+        return -g * (ms + w0), g
+    if form == 4:
+        return tm, 0.0
+    return tau_w, damp_w
+
+
+@_jit
+def _governor_choose(cur, tc, dc, beta, tau_w, damp_w, w0, w1, g, ms, tm):
+    """The form of the governed motor law to solve on next.
+
+    ``w1`` is the end-of-step speed the last solve gave with form ``cur``
+    (torque ``tc`` at ``w0``, damping ``dc``); ``beta`` (rad/s per N m) the
+    wheel's response to its own torque in that solve (``dt / A_ww``).  Moving
+    to the form at ``w1`` can cycle when a step crosses several pieces (a raw
+    reversal: the saturated law throws the wheel far past ``-max_speed``, the
+    ``+tm`` piece there throws it back: stress seed 145).  The law is monotone,
+    so the scalar model ``w = w1 + beta (T_f(w) - T_c(w))`` has its solution on
+    exactly one form: the first form whose predicted speed it holds at, the
+    current one first; the form at ``w1`` if none (ties).
+    """
+    for k in range(6):
+        f = cur if k == 0 else k - 1
+        if k > 0 and f == cur:
+            continue
+        tf, df = _governor_form(f, tau_w, damp_w, w0, g, ms, tm)
+        den = 1.0 + beta * (df - dc)
+        if not den > 0.0:
+            continue
+        w = (w1 + beta * (tf - tc + (df - dc) * w0)) / den
+        piece, _t, _d = _governor_segment(tau_w, damp_w, w0, w, g, ms, tm)
+        if piece == f:
+            return f
+    piece, _t, _d = _governor_segment(tau_w, damp_w, w0, w1, g, ms, tm)
+    return piece
 
 
 @_jit
@@ -532,7 +592,8 @@ def active_set_kernel(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa,
     step; a step may carry a wheel across a kink of one of them:
 
     * plastic soil, loading -> unloading: a wheel evaluated on the loading
-      branch (``loading`` (nw,) bool) whose contact point rises after the solve
+      branch or held at the peak of its elastic line (``loading`` (nw,) bool;
+      either way without sinkage stiffness) whose contact point rises after the solve
       (``nJ v_new > 0``) goes on its elastic unloading line: stiffness ``ku =
       kappa F_N / z_eff`` (N/m) along ``nJ`` in place of the loading tangent
       ``Kw nJ^T``, and damping ``cu = 2 zeta sqrt(ku m_w)`` (N s/m); this set
@@ -542,10 +603,12 @@ def active_set_kernel(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa,
       governor limits ``hi(w) = clip(g (max_speed - w), -max_torque,
       max_torque)``, ``lo(w) = clip(-g (max_speed + w), ...)``, ``g =
       max_torque / (band max_speed)``; each wheel is re-solved on the piece
-      active at its end-of-step speed (:func:`_governor_segment`; ``gov`` set,
-      torque ``tau_gov`` at the start of the step, damping ``d_gov``): a
-      torque-saturated motor, which has no damping in the first solve, can no
-      longer carry its wheel through the governor band past ``max_speed``.
+      its own response to the last solve puts its end-of-step speed on
+      (:func:`_governor_choose`; ``gov`` set, torque ``tau_gov`` at the start
+      of the step, damping ``d_gov``) until the speed holds on the piece solved
+      on (:func:`_governor_segment`): a torque-saturated motor, which has no
+      damping in the first solve, can no longer carry its wheel through the
+      governor band past ``max_speed``.
 
     Repeated until no choice changes, at most ``2 nw + 2`` solves (the last
     one is kept).  ``A``, ``Kt`` (nv, nv), ``fgen`` (nv,): the first solve's
@@ -572,7 +635,9 @@ def active_set_into(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa, z
     nw = nJ.shape[0]
     nv = v.shape[0]
     seg = np.zeros(nw, dtype=np.int64)
+    diag = np.empty(nw)     # A_ww of the last solve: the wheel's response dt / A_ww
     for i in range(nw):
+        diag[i] = A[wheel_dof[i], wheel_dof[i]]
         rising[i] = False
         ku[i] = 0.0
         cu[i] = 0.0
@@ -597,14 +662,15 @@ def active_set_into(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa, z
                 wd = wheel_dof[i]
                 tm = max_torque[i]
                 ms = max_speed[i]
-                piece, tg, dg = _governor_segment(tau_w[i], damp_w[i], v[wd], v_new[wd],
-                                                  tm / (band * ms), ms, tm)
+                g = tm / (band * ms)
+                piece = _governor_choose(seg[i], tau_gov[i], d_gov[i], dt / diag[i], tau_w[i],
+                                         damp_w[i], v[wd], v_new[wd], g, ms, tm)
                 if piece != seg[i]:
                     seg[i] = piece
                     changed = True
                     gov[i] = piece != 0
-                    tau_gov[i] = tg
-                    d_gov[i] = dg
+                    tau_gov[i], d_gov[i] = _governor_form(piece, tau_w[i], damp_w[i], v[wd],
+                                                          g, ms, tm)
         if not changed:
             return 0
         for p in range(nv):
@@ -629,6 +695,8 @@ def active_set_into(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa, z
                 wd = wheel_dof[i]
                 A2[wd, wd] += dt * (d_gov[i] - damp_w[i])
                 rhs[wd] += dt * (tau_gov[i] - tau_w[i])
+        for i in range(nw):
+            diag[i] = A2[wheel_dof[i], wheel_dof[i]]
         if lu_solve(A2, rhs, dv):
             return 1
         for p in range(nv):

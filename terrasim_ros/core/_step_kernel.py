@@ -320,8 +320,8 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
                        dv):
         return 13
     for k in range(nw):
-        if gov[k]:
-            tau_w[k] = tau_gov[k]
+        if gov[k]:      # the torque applied: the governor form at the end-of-step speed
+            tau_w[k] = tau_gov[k] - d_gov[k] * (v_new[wheel_dof[k]] - v[wheel_dof[k]])
     code = integrate_kernel(pos, quat, q, v_new, dt, wheel_dof, speed_limit, pos_n, quat_n, q_n,
                             stats)
     if code == 1:

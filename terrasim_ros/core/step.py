@@ -450,7 +450,9 @@ def advance(sim, *, settling: bool = False, count: bool = True) -> None:
                                  v_new, rising, ku, cu, gov, tau_gov, d_gov):
             fail(sim, 'singular unloading re-solve')
         if gov.any():
-            info['tau_w'] = np.where(gov, tau_gov, info['tau_w'])
+            # the torque the step applied: its governor form at the end-of-step speed
+            wd = sim._wheel_dof
+            info['tau_w'] = np.where(gov, tau_gov - d_gov * (v_new[wd] - v[wd]), info['tau_w'])
         info['rising'], info['ku'], info['cu'] = rising, ku, cu
         if settling:
             # torque the wheel motors must hold at rest: the one that zeroes the
