@@ -16,8 +16,12 @@ from terrasim_ros.core.commands import AxisLimits, TwistLimiter
 from terrasim_ros.core.engine import DEFAULT_DT, SimulationError, Simulator
 
 
-def _stop_run(raw: bool):
-    sim = Simulator('el_dorado_ii', 'toyoura_flat', 'flat')
+SOILS = ('toyoura_flat', 'toyoura_slope', 'dry_sand_lll', 'hit_lss1', 'lunar_regolith')
+ROVERS = ('el_dorado_ii', 'rocker_bogie_6w')
+
+
+def _stop_run(raw: bool, rover: str = 'el_dorado_ii', soil: str = 'toyoura_flat'):
+    sim = Simulator(rover, soil, 'flat')
     sim.reset(0.5, 0.5, 0.0)
     s0 = sim.snapshot()
     static_fn, static_z = s0.normal_forces.copy(), s0.sinkage.copy()
@@ -46,16 +50,22 @@ def _stop_run(raw: bool):
 
 
 @pytest.mark.slow
-def test_stop_from_025_with_command_limits_keeps_forces_and_sinkage():
-    sim, static_fn, static_z, fn_max, jump, s = _stop_run(raw=False)
+@pytest.mark.parametrize('rover', ROVERS)
+@pytest.mark.parametrize('soil', SOILS)
+def test_stop_from_025_with_command_limits_keeps_forces_and_sinkage(rover, soil):
+    """Both rovers, every shipped soil: a stop from 0.25 m/s through the rover's
+    default command limits."""
+    sim, static_fn, static_z, fn_max, jump, s = _stop_run(False, rover, soil)
     assert np.all(fn_max <= 1.5 * static_fn), fn_max / static_fn
     assert jump <= max(2e-3, 0.2 * float(static_z.max())), jump
     assert np.abs(s.base_linear_velocity).max() < 1e-3          # it did stop
 
 
 @pytest.mark.slow
-def test_raw_wheel_step_to_zero_keeps_normal_forces_within_2_5x():
-    sim, static_fn, static_z, fn_max, jump, s = _stop_run(raw=True)
+@pytest.mark.parametrize('rover', ROVERS)
+@pytest.mark.parametrize('soil', SOILS)
+def test_raw_wheel_step_to_zero_keeps_normal_forces_within_2_5x(rover, soil):
+    sim, static_fn, static_z, fn_max, jump, s = _stop_run(True, rover, soil)
     assert np.all(fn_max <= 2.5 * static_fn), fn_max / static_fn
     assert np.abs(s.base_linear_velocity).max() < 1e-3
 
