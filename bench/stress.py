@@ -13,7 +13,10 @@ failure and, last, exactly:
 ``max_fn_over_static``: largest F_N / static F_N on flat ground under
 body-twist commands (with the rover's command limits); ``max_stop_sinkage_jump_mm``:
 largest sinkage change of any wheel over a stop on flat ground (2 s after the
-stop command).  Exits 1 if any run failed or went non-finite, 2 if no run ran.
+stop command).  The line before it gives both for stops through the command
+limits alone, against issue 8's targets (F_N <= 1.5 static; sinkage change <=
+max(2 mm, 20 % of the static sinkage)).  Exits 1 if any run failed or went
+non-finite, 2 if no run ran.
 """
 from __future__ import annotations
 
@@ -32,7 +35,8 @@ def _one(args):
     return dict(seed=seed, rover=d.rover, soil=d.soil, terrain=d.terrain, failed=r.failed,
                 nonfinite=r.nonfinite, dropouts=r.dropouts, fn=r.max_fn_over_static,
                 jump=r.max_stop_sinkage_jump_mm, wlim=r.max_wheel_speed_over_limit, rest=r.max_rest_speed,
-                retries=r.substep_retries, t=r.sim_time, mobility=r.mobility)
+                retries=r.substep_retries, t=r.sim_time, mobility=r.mobility,
+                stop_fn=r.limited_stop_fn_over_static, stop_jump=r.limited_stop_jump_over_target)
 
 
 def main(argv=None) -> int:
@@ -70,6 +74,9 @@ def main(argv=None) -> int:
     print(f"substep_retries={sum(r['retries'] for r in rows)} max_wheel_speed_over_limit="
           f"{max(r['wlim'] for r in rows):.3f} max_rest_speed_m_s={max(r['rest'] for r in rows):.3f} "
           f"wall_s={time.perf_counter() - t0:.0f}")
+    print(f"limited stops on flat ground: max_fn_over_static={max(r['stop_fn'] for r in rows):.3f} "
+          f"(target 1.5) max_sinkage_jump_over_target={max(r['stop_jump'] for r in rows):.3f} "
+          f"(target 1: max(2 mm, 20 % of static sinkage))")
     nonfinite = sum(r['nonfinite'] for r in rows)
     print(f"stress runs={len(rows)} sim_hours={sum(r['t'] for r in rows) / 3600:.3f} "
           f"failures={len(fails)} nonfinite={nonfinite} dropouts={sum(r['dropouts'] for r in rows)} "

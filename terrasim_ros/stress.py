@@ -47,6 +47,10 @@ class DriveResult:
     dropouts: int = 0              # single-step F_N dropouts with sinkage present
     max_fn_over_static: float = 0.0    # flat terrain, body-twist commands only
     max_stop_sinkage_jump_mm: float = 0.0  # flat terrain: sinkage change over a stop
+    # flat terrain, stops through the command limits (issue 8's stop criteria):
+    # max F_N / static F_N, and max sinkage change / max(2 mm, 20 % static sinkage)
+    limited_stop_fn_over_static: float = 0.0
+    limited_stop_jump_over_target: float = 0.0
     max_wheel_speed_over_limit: float = 0.0  # max |w| / max_speed
     max_rest_speed: float = 0.0    # flat terrain: |v| + 0.35 m |yaw rate| (m/s) from 1.5 s after a stop command
     substep_retries: int = 0
@@ -105,6 +109,7 @@ def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
     res = DriveResult(drive=drive)
     s0 = sim.snapshot()
     static = np.maximum(s0.normal_forces, 1e-9)
+    jump_target = max(2e-3, 0.2 * float(s0.sinkage.max()))
     flat = drive.terrain == 'flat'
     max_speed = np.array([w.max_speed for w in sim.model.wheels])
     hist = []          # (fn, sinkage) of the last 3 steps, for dropout detection
@@ -148,6 +153,12 @@ def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
                 if stop_ref is not None:
                     jump = float(np.abs(s.sinkage - stop_ref[0]).max()) * 1e3
                     res.max_stop_sinkage_jump_mm = max(res.max_stop_sinkage_jump_mm, jump)
+                    if not raw:
+                        res.limited_stop_jump_over_target = max(
+                            res.limited_stop_jump_over_target, 1e-3 * jump / jump_target)
+                        res.limited_stop_fn_over_static = max(
+                            res.limited_stop_fn_over_static,
+                            float((s.normal_forces / static).max()))
                     if s.time >= stop_ref[1] - 1e-9:
                         stop_ref = None
     except SimulationError as exc:
