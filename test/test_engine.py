@@ -572,8 +572,8 @@ def test_raw_reversal_at_speed_stays_within_max_speed(compiled):
         peak = max(peak, float(np.max(np.abs(sim.snapshot().wheel_speeds) / limit)))
         # the reported motor torques are the applied ones, within the motors' limits
         assert np.all(np.abs(sim.snapshot().motor_torques) <= 60.0 + 1e-9)
-    # the governor line has a finite slope (max_torque over 10 % of max_speed):
-    # the reversal's reaction through the bogies back-drives a braking wheel 2.7 %
-    # past max_speed for two steps (the motor brakes at 16 N m)
-    assert 0.95 < peak <= 1.03
+    # the reversal's reaction through the bogies back-drives a braking wheel past
+    # max_speed (with the governor line alone, 2.7 % for two steps, braking at
+    # 16 N m); the braking line beyond max_speed holds it within 0.1 %
+    assert 0.95 < peak <= 1.001
     assert sim.substep_retries == 0

@@ -190,9 +190,13 @@ def test_public_dynamics_fallback_path_gives_the_same_steps(monkeypatch):
 
 def _governed_torque(tau_w, damp_w, w0, w, g, max_speed, max_torque):
     """The governed motor law ``clip(tau_w - damp_w (w - w0), lo(w), hi(w))`` (N m),
-    written out from actuators.py's definition."""
-    hi = np.clip(g * (max_speed - w), -max_torque, max_torque)
-    lo = np.clip(-g * (max_speed + w), -max_torque, max_torque)
+    written out from actuators.py's definition (braking BRAKE_RATIO times steeper
+    beyond max_speed)."""
+    from terrasim_ros.core.actuators import BRAKE_RATIO
+    s_hi = np.where(w <= max_speed, g, BRAKE_RATIO * g)
+    s_lo = np.where(w >= -max_speed, g, BRAKE_RATIO * g)
+    hi = np.clip(s_hi * (max_speed - w), -max_torque, max_torque)
+    lo = np.clip(-s_lo * (max_speed + w), -max_torque, max_torque)
     return np.minimum(np.maximum(tau_w - damp_w * (w - w0), lo), hi)
 
 

@@ -31,6 +31,12 @@ __all__ = ['HAVE_NUMBA', 'contact_motion_kernel', 'soil_terms_kernel', 'soil_ter
 #: Only the speed of the relaxation depends on it, not where it ends.
 _RUT_EXPONENT = 0.8
 
+#: Speed governor of the wheel motors beyond ``max_speed``: the braking line
+#: there is this many times steeper than the governor line below it, so a
+#: back-driven wheel is held within ``SPEED_BAND / BRAKE_RATIO`` of
+#: ``max_speed`` (0.1 %) while its motor's braking torque lasts (actuators.py).
+BRAKE_RATIO = 100.0
+
 #: Layout of the kernels' parameter vector ``prm``.
 PARAMS = ('dt', 'kappa', 'zeta', 'v_eps', 'cohesion', 'friction', 'inv_k', 'inv_k_y',
           'zeta_stick', 'dv', 'dz', 'rest_time', 'slip_speed_epsilon', 'preslip_unwind')
@@ -444,19 +450,22 @@ def motor_kernel(command, speed, kp, ki, max_torque, max_speed, i_max, integral,
         d = 0.0 if saturated else kp[i]
         # speed governor (back-EMF line): |tau| driving the wheel beyond
         # max_speed falls linearly to 0 over the last band of max_speed and
-        # turns into braking beyond it, so the motor never drives the wheel past
-        # max_speed; its slope enters the implicit step as damping
+        # turns into braking beyond it, BRAKE_RATIO times steeper, so the motor
+        # never drives the wheel past max_speed and holds it there while it is
+        # back-driven; its slope enters the implicit step as damping
         band = band_frac * max_speed[i]
         g = max_torque[i] / band
-        hi = g * (max_speed[i] - speed[i])
-        lo = -g * (max_speed[i] + speed[i])
+        s_hi = g if speed[i] <= max_speed[i] else BRAKE_RATIO * g
+        s_lo = g if speed[i] >= -max_speed[i] else BRAKE_RATIO * g
+        hi = s_hi * (max_speed[i] - speed[i])
+        lo = -s_lo * (max_speed[i] + speed[i])
         if t > hi:
             t = max(hi, -max_torque[i])
-            d = g if hi > -max_torque[i] else 0.0
+            d = s_hi if hi > -max_torque[i] else 0.0
             saturated = True
         elif t < lo:
             t = min(lo, max_torque[i])
-            d = g if lo < max_torque[i] else 0.0
+            d = s_lo if lo < max_torque[i] else 0.0
             saturated = True
         tau[i] = t
         damping[i] = d
@@ -509,33 +518,36 @@ def _governor_segment(tau_w, damp_w, w0, w1, g, ms, tm):
     """The piece of wheel motor torque law that holds at ``w1`` (rad/s).
 
     The motor gives ``T(w) = clip(tau_w - damp_w (w - w0), lo(w), hi(w))`` with
-    the governor limits ``hi(w) = clip(g (ms - w), -tm, tm)``, ``lo(w) =
-    clip(-g (ms + w), -tm, tm)``: a continuous, non-increasing function of the
-    wheel speed ``w`` made of five linear forms: 0 the law of the start of the
-    step (``tau_w``, ``damp_w``), 1 the upper line ``g (ms - w)``, 2 the constant
-    ``-tm``, 3 the lower line ``-g (ms + w)``, 4 the constant ``+tm`` (a limit
-    clipped at ``-tm`` or ``+tm`` is form 2 or 4, whichever limit it is).
-    Returns ``(form, its torque at w0 (N m), its damping -dT/dw (N m s/rad))``.
+    the governor limits ``hi(w) = clip(s (ms - w), -tm, tm)``, ``s = g`` up to
+    ``ms`` and ``BRAKE_RATIO g`` beyond, and ``lo(w) = -hi(-w)``: a continuous,
+    non-increasing function of the wheel speed ``w`` made of seven linear
+    forms: 0 the law of the start of the step (``tau_w``, ``damp_w``), 1 the
+    upper line ``g (ms - w)``, 5 the upper braking line ``BRAKE_RATIO g (ms -
+    w)``, 2 the constant ``-tm``, 3 the lower line ``-g (ms + w)``, 6 the lower
+    braking line, 4 the constant ``+tm`` (a limit clipped at ``-tm`` or ``+tm``
+    is form 2 or 4, whichever limit it is).  Returns ``(form, its torque at w0
+    (N m), its damping -dT/dw (N m s/rad))``.
     """
     tol = 1e-9 * tm
     t1 = tau_w - damp_w * (w1 - w0)
-    up_line = g * (ms - w1)
-    down_line = -g * (ms + w1)
+    brake_up = w1 > ms
+    brake_down = w1 < -ms
+    up_line = (BRAKE_RATIO * g if brake_up else g) * (ms - w1)
+    down_line = -(BRAKE_RATIO * g if brake_down else g) * (ms + w1)
     if t1 > min(max(up_line, -tm), tm) + tol:
         line = up_line
-        form = 1
+        form = 5 if brake_up else 1
     elif t1 < min(max(down_line, -tm), tm) - tol:
         line = down_line
-        form = 3
+        form = 6 if brake_down else 3
     else:
         return 0, tau_w, damp_w
     if line > tm:
         return 4, tm, 0.0
     if line < -tm:
         return 2, -tm, 0.0
-    if form == 1:
-        return 1, g * (ms - w0), g
-    return 3, -g * (ms + w0), g
+    tf, df = _governor_form(form, tau_w, damp_w, w0, g, ms, tm)
+    return form, tf, df
 
 
 @_jit
@@ -549,6 +561,10 @@ def _governor_form(form, tau_w, damp_w, w0, g, ms, tm):
         return -g * (ms + w0), g
     if form == 4:
         return tm, 0.0
+    if form == 5:
+        return BRAKE_RATIO * g * (ms - w0), BRAKE_RATIO * g
+    if form == 6:
+        return -BRAKE_RATIO * g * (ms + w0), BRAKE_RATIO * g
     return tau_w, damp_w
 
 
@@ -566,7 +582,7 @@ def _governor_choose(cur, tc, dc, beta, tau_w, damp_w, w0, w1, g, ms, tm):
     exactly one form: the first form whose predicted speed it holds at, the
     current one first; the form at ``w1`` if none (ties).
     """
-    for k in range(6):
+    for k in range(8):
         f = cur if k == 0 else k - 1
         if k > 0 and f == cur:
             continue
@@ -600,9 +616,9 @@ def active_set_kernel(A, Kt, fgen, v, dt, loading, nJ, Kw, fn, z_eff, mw, kappa,
       only grows;
     * the wheel motors' speed governor (``governor``; not while settling): the
       torque is ``clip(tau_w - damp_w (w - w0), lo(w), hi(w))`` with the
-      governor limits ``hi(w) = clip(g (max_speed - w), -max_torque,
-      max_torque)``, ``lo(w) = clip(-g (max_speed + w), ...)``, ``g =
-      max_torque / (band max_speed)``; each wheel is re-solved on the piece
+      governor limits ``hi(w) = clip(s (max_speed - w), -max_torque,
+      max_torque)``, ``s = g = max_torque / (band max_speed)`` up to
+      ``max_speed`` and ``BRAKE_RATIO g`` beyond, ``lo(w) = -hi(-w)``; each wheel is re-solved on the piece
       its own response to the last solve puts its end-of-step speed on
       (:func:`_governor_choose`; ``gov`` set, torque ``tau_gov`` at the start
       of the step, damping ``d_gov``) until the speed holds on the piece solved

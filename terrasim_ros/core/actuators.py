@@ -10,8 +10,10 @@ Wheel motors (one per wheel, arrays ``(nw,)``)::
     e     = w_ref - w                                        rad/s
     u     = kp e + ki I                                      N m
     tau   = clip(u, -max_torque, max_torque)                 N m
-    tau   = clip(tau, -g (max_speed + w), g (max_speed - w))  speed governor,
-            g = max_torque / (SPEED_BAND max_speed): never driven past max_speed
+    tau   = clip(tau, lo(w), hi(w))                          speed governor:
+            hi(w) = s (max_speed - w), s = g up to max_speed, BRAKE_RATIO g
+            beyond, g = max_torque / (SPEED_BAND max_speed); lo(w) = -hi(-w):
+            never driven past max_speed, held within 0.1 % of it when back-driven
     I    += e dt      unless saturated and e drives further into saturation
 
 The integral is also clamped so that ``|ki I| <= max_torque`` (anti-windup).
@@ -31,13 +33,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ['WheelMotors', 'SteeringServos', 'SPEED_BAND']
+from terrasim_ros.core._engine_kernels import BRAKE_RATIO
+
+__all__ = ['WheelMotors', 'SteeringServos', 'SPEED_BAND', 'BRAKE_RATIO']
 
 #: Speed governor of the wheel motors (a voltage-limited drive's back-EMF
 #: line): the torque that drives a wheel faster falls linearly from
 #: ``max_torque`` at ``(1 - SPEED_BAND) max_speed`` to 0 at ``max_speed`` and
-#: brakes beyond it (slope ``max_torque / (SPEED_BAND max_speed)``), so a motor
-#: never drives its wheel past ``max_speed``.
+#: brakes beyond it (slope ``max_torque / (SPEED_BAND max_speed)`` below
+#: ``max_speed``, ``BRAKE_RATIO`` times that beyond), so a motor never drives
+#: its wheel past ``max_speed`` and, while its braking torque lasts, holds a
+#: back-driven wheel within ``SPEED_BAND / BRAKE_RATIO`` (0.1 %) of it.
 SPEED_BAND = 0.1
 
 
@@ -110,11 +116,13 @@ class WheelMotors:
         saturated = u != tau
         damp = np.where(saturated, 0.0, self.kp)
         g = self.max_torque / (SPEED_BAND * self.max_speed)
-        hi = g * (self.max_speed - speed)
-        lo = -g * (self.max_speed + speed)
+        s_hi = np.where(speed <= self.max_speed, g, BRAKE_RATIO * g)
+        s_lo = np.where(speed >= -self.max_speed, g, BRAKE_RATIO * g)
+        hi = s_hi * (self.max_speed - speed)
+        lo = -s_lo * (self.max_speed + speed)
         up, down = tau > hi, tau < lo
-        damp = np.where(up, np.where(hi > -self.max_torque, g, 0.0), damp)
-        damp = np.where(down & ~up, np.where(lo < self.max_torque, g, 0.0), damp)
+        damp = np.where(up, np.where(hi > -self.max_torque, s_hi, 0.0), damp)
+        damp = np.where(down & ~up, np.where(lo < self.max_torque, s_lo, 0.0), damp)
         tau = np.where(up, np.maximum(hi, -self.max_torque),
                        np.where(down, np.minimum(lo, self.max_torque), tau))
         saturated = saturated | up | down
