@@ -136,7 +136,10 @@ def test_simulate_steps_action_with_feedback(sim):
     try:
         out = run(55)
         assert out.result.result.result == OK, out.result.result.error_message
-        assert feedback and feedback[-1].completed_steps == 55
+        # feedback is a topic and the result a service: the last feedback may
+        # arrive after the result (it did, on a loaded CI machine: 32 of 55)
+        probe.wait_for(lambda: feedback and feedback[-1].completed_steps == 55, 30,
+                       'the final feedback')
         assert feedback[-1].remaining_steps == 0
         done = [f.completed_steps for f in feedback]
         assert done == sorted(done) and len(done) >= 2
