@@ -8,7 +8,11 @@ regularisation near rest, the plastic soil model and the step-size study.
 The engine's rooms (docs/architecture.md):
 
 * this module -- the public :class:`Simulator` (commands, reset, terrain
-  change, stepping with substep retries, snapshots) and :class:`Snapshot`;
+  and soil change, stepping);
+* :mod:`~terrasim_ros.core.substeps` -- one step with its substep retries
+  (save, restore, the overshoot check);
+* :mod:`~terrasim_ros.core.snapshot` -- the frozen :class:`Snapshot`;
+* :mod:`~terrasim_ros.core.inject` -- installing a state (``set_state``);
 * :mod:`~terrasim_ros.core.step` -- one implicit step as named stages
   (contact, soil forces, dynamics terms, implicit solve, integration, guards,
   commit);
@@ -33,12 +37,14 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from terrasim_ros.core import dynamics as _dyn
+from terrasim_ros.core import inject as _inject
 from terrasim_ros.core import setdown as _setdown
+from terrasim_ros.core import snapshot as _snapshot
+from terrasim_ros.core import substeps as _substeps
 from terrasim_ros.core import step as _step
 from terrasim_ros.core import compiled as _compiled
 from terrasim_ros.core._engine_dynamics import _PublicDynamics, _TermsDynamics, _pick_dynamics  # noqa: F401
@@ -47,6 +53,7 @@ from terrasim_ros.core.commands import AxisLimits, TwistLimiter, twist_to_wheels
 from terrasim_ros.core.mobility import MobilityMonitor
 from terrasim_ros.core.rover import RoverModel, load_rover
 from terrasim_ros.core.soil import Soil, load_soil
+from terrasim_ros.core.snapshot import Snapshot  # noqa: F401  (re-exported)
 from terrasim_ros.core.soilcontact import PlasticSoilContact
 from terrasim_ros.core.step import (  # noqa: F401  (re-exported)
     MAX_SUBSTEP_LEVEL, PRESLIP_UNWIND, SINKAGE_SLIP_LENGTH, SLIP_REST_TIME, SLIP_SPEED_EPSILON,
@@ -72,85 +79,6 @@ GRAVITY.setflags(write=False)
 
 class CommandError(ValueError):
     """A command has the wrong shape or a non-finite element (names it)."""
-
-
-def _frozen(a) -> np.ndarray:
-    if (type(a) is np.ndarray and a.dtype == np.float64 and not a.flags.writeable
-            and (a.base is None or not a.base.flags.writeable)):
-        return a        # already frozen: a read-only array nobody can write through
-    out = np.array(a, dtype=float, copy=True)
-    out.flags.writeable = False
-    return out
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """Immutable picture of the simulator after a step (all arrays read-only).
-
-    Pose and velocities are those at ``time``; the contact and force fields
-    (``contact_*``, ``wheel_wrenches``, ``slip``, ... ``motor_torques``) are
-    the ones that acted during the step that ended at ``time`` (evaluated at
-    its start).  Inertial frame = odom.
-
-    time (s); step (int, steps since reset)
-    base_position (3,) m; base_quaternion (4,) xyzw;
-    base_linear_velocity (3,) m/s, base_angular_velocity (3,) rad/s, inertial
-    joint_names (nq_full,) every movable joint, full coordinates;
-    joint_positions (rad|m), joint_velocities, joint_efforts (N m|N) (nq_full,):
-      efforts are the actuator torques applied (passive joints: 0)
-    wheel_names (nw,)
-    contact_points (nw, 3) m: origin of the contact frame (deepest rim point)
-    contact_frames (nw, 3, 3): columns x_e, y_e, z_e in the inertial frame
-    wheel_wrenches (nw, 6): Eq. 30 in the contact frame, force (F_DP, F_S, F_N) N
-      and moment (M_O - r F_S, -M_R + r F_DP, M_S) N m about the contact point
-    slip (nw,) -, skid (nw,) rad, sinkage (nw,) m (geometric, <= 0: no contact),
-    normal_forces (nw,) N, drawbar_pull (nw,) N, resistance_moment (nw,) N m,
-    side_force (nw,) N, in_contact (nw,) bool, theta_cl (nw,), theta_cr (nw,) rad,
-    plastic_sinkage (nw,) m: deepest sinkage remembered by the soil,
-    wheel_speeds (nw,) rad/s (joint rates), motor_torques (nw,) N m,
-    commanded_wheel_speeds (nw,) rad/s, commanded_steering (ns,) rad,
-    steering_names (ns,), steering_torques (ns,) N m,
-    external_force (3,) N, energy_used (J): integral of the positive motor
-    power sum(max(tau w, 0)) dt since reset;
-    mobility: 'ok' | 'immobilised' | 'sliding' | 'tipped' (core/mobility.py);
-    friction_anchor (nw, 2) m: static-friction displacement of each wheel's
-    contact point (contact frame; 0 = released), for :meth:`Simulator.set_state`.
-    """
-    time: float
-    step: int
-    base_position: np.ndarray
-    base_quaternion: np.ndarray
-    base_linear_velocity: np.ndarray
-    base_angular_velocity: np.ndarray
-    joint_names: tuple
-    joint_positions: np.ndarray
-    joint_velocities: np.ndarray
-    joint_efforts: np.ndarray
-    wheel_names: tuple
-    contact_points: np.ndarray
-    contact_frames: np.ndarray
-    wheel_wrenches: np.ndarray
-    slip: np.ndarray
-    skid: np.ndarray
-    sinkage: np.ndarray
-    normal_forces: np.ndarray
-    drawbar_pull: np.ndarray
-    resistance_moment: np.ndarray
-    side_force: np.ndarray
-    in_contact: np.ndarray
-    theta_cl: np.ndarray
-    theta_cr: np.ndarray
-    plastic_sinkage: np.ndarray
-    wheel_speeds: np.ndarray
-    motor_torques: np.ndarray
-    commanded_wheel_speeds: np.ndarray
-    commanded_steering: np.ndarray
-    steering_names: tuple
-    steering_torques: np.ndarray
-    external_force: np.ndarray
-    energy_used: float
-    mobility: str = 'ok'
-    friction_anchor: np.ndarray = None
 
 
 def _resolve(value, kind, load, what):
@@ -599,130 +527,12 @@ class Simulator:
         return self._retry_cause
 
     def _step_once(self) -> None:
-        if self._twist_mode:
-            self._apply_twist(self._limiter.step())
-        saved = self._save()
-        first = None
-        try:
-            self._advance()
-            cause = self._overshoot(saved[0])
-            if not cause:
-                self._update_mobility()
-                return
-        except SimulationError as exc:
-            first, cause = exc, exc.cause
-        # retry in substeps: a guard fired (SimulationError), or a wheel jumped
-        # past its motor's speed limit within the step (an explicit, saturated
-        # torque on a light wheel overshooting: accepted at the finest level)
-        dt = self.dt
-        for level in range(1, MAX_SUBSTEP_LEVEL + 1):
-            self._restore(saved)
-            n = 2 ** level
-            try:
-                self._set_dt(dt / n)
-                for _ in range(n):
-                    self._advance(count=False)
-            except SimulationError:
-                continue
-            finally:
-                self._set_dt(dt)
-            if level < MAX_SUBSTEP_LEVEL and first is None and self._overshoot(saved[0]):
-                continue
-            self._steps += 1
-            self._time = self._steps * dt
-            self._retries += 1
-            self._retry_cause = cause
-            self._update_mobility()
-            return
-        self._restore(saved)
-        if first is None:       # every level overshot: keep the plain step
-            self._advance()
-            self._update_mobility()
-            return
-        raise first
-
-    def _overshoot(self, before) -> str:
-        """Cause if a wheel jumped (by more than half its ``max_speed``) to beyond
-        ``1.1 max_speed + 0.1 rad/s`` in the step just taken, else ''."""
-        q0 = before.qdot[self._wheel_red]
-        q1 = self._state.qdot[self._wheel_red]
-        w0, w1 = np.abs(q0), np.abs(q1)
-        bad = (w1 > 1.1 * self._max_speed + 0.1) & (np.abs(q1 - q0) > 0.5 * self._max_speed)
-        if not bad.any():
-            return ''
-        k = int(np.flatnonzero(bad)[0])
-        return (f'{self.model.wheels[k].name} jumped from {w0[k]:.3g} to {w1[k]:.3g} rad/s '
-                f'(limit {self._max_speed[k]:.3g}) in one step')
-
-    def _update_mobility(self) -> None:
-        st = self._state
-        w = st.qdot[self._wheel_red]
-        R = quat_to_matrix(st.base_quaternion)
-        self._mobility.update(commanded_rim_speed=float(np.mean(np.abs(self._cmd_w) * self._rs)),
-                              rim_speed=float(np.mean(np.abs(w) * self._rs)),
-                              body_speed=float(np.linalg.norm(st.base_linear_velocity)),
-                              up_z=float(R[2, 2]))
-
-    def _set_dt(self, dt: float) -> None:
-        """Step size of the next advances (substep retries); s."""
-        self.dt = dt
-        self._prm[0] = dt
-        self._motors.dt = dt
-        self._servos.dt = dt
-
-    def _save(self):
-        """Everything a step changes (restored by :meth:`_restore`)."""
-        sc = self._soilc
-        return (self._state.copy(), self._motors.integral.copy(), self._servos.reference.copy(),
-                sc.z_max.copy(), sc.f_max.copy(), sc.anchor.copy(), self._slip_eff.copy(),
-                self._skid_eff.copy(), self._dir_eff.copy(), self._slip_t.copy(),
-                self._dir_t.copy(), self._slip_z.copy(), self._split, self._fn_prev.copy(),
-                self._w_bar, self._energy, self._last, self._steps, self._time)
-
-    def _restore(self, saved) -> None:
-        sc = self._soilc
-        (st, mi, sr, sc.z_max, sc.f_max, sc.anchor, se, ke, de, stt, dtt, sz, self._split,
-         self._fn_prev, self._w_bar, self._energy, self._last, self._steps, self._time) = saved
-        self._state = st.copy()
-        self._motors.integral = mi.copy()
-        self._servos.reference = sr.copy()
-        sc.z_max, sc.f_max, sc.anchor = sc.z_max.copy(), sc.f_max.copy(), sc.anchor.copy()
-        self._slip_eff, self._skid_eff, self._dir_eff = se.copy(), ke.copy(), de.copy()
-        self._slip_t, self._dir_t, self._slip_z = stt.copy(), dtt.copy(), sz.copy()
-        self._fn_prev = self._fn_prev.copy()
+        _substeps.step_once(self)
 
     # ------------------------------------------------------------ output
     def snapshot(self) -> Snapshot:
         """A frozen :class:`Snapshot` of the current state and the last step's forces."""
-        m = self.model
-        st = self._state
-        info = self._last
-        qf = m.coupling @ st.q
-        qdf = m.coupling @ st.qdot
-        con = info['con']
-        tau_full = np.zeros(m.nq_full)
-        tau_full[self._wheel_full] = info['tau_w']
-        if self.ns:
-            tau_full[self._steer_full] = info['tau_s']
-        return Snapshot(
-            time=float(self._time), step=int(self._steps),
-            base_position=_frozen(st.base_position), base_quaternion=_frozen(st.base_quaternion),
-            base_linear_velocity=_frozen(st.base_linear_velocity),
-            base_angular_velocity=_frozen(st.base_angular_velocity),
-            joint_names=tuple(m.joint_names), joint_positions=_frozen(qf),
-            joint_velocities=_frozen(qdf), joint_efforts=_frozen(tau_full),
-            wheel_names=tuple(m.wheel_names), contact_points=_frozen(con.point),
-            contact_frames=_frozen(con.frame), wheel_wrenches=_frozen(info['wc']),
-            slip=_frozen(info['slip']), skid=_frozen(info['skid']), sinkage=_frozen(info['z']),
-            normal_forces=_frozen(info['fn']), drawbar_pull=_frozen(info['fdp']),
-            resistance_moment=_frozen(info['mr']), side_force=_frozen(info['fs']),
-            in_contact=np.array(info['fn'] > 0.0).copy(), theta_cl=_frozen(con.theta_cl),
-            theta_cr=_frozen(con.theta_cr), plastic_sinkage=_frozen(self._soilc.z_max),
-            wheel_speeds=_frozen(qdf[self._wheel_full]), motor_torques=_frozen(info['tau_w']),
-            commanded_wheel_speeds=_frozen(self._cmd_w), commanded_steering=_frozen(self._cmd_s),
-            steering_names=tuple(m.steering_names), steering_torques=_frozen(info['tau_s']),
-            external_force=_frozen(self._f_ext), energy_used=float(self._energy),
-            mobility=self._mobility.state, friction_anchor=_frozen(self._soilc.anchor))
+        return _snapshot.take(self)
 
     # ------------------------------------------------------------ state injection
     def set_state(self, state: _dyn.RoverState, *, plastic_sinkage=None, wheel_torques=None,
@@ -748,57 +558,6 @@ class Simulator:
 
         Bad input raises :class:`CommandError` and changes nothing.
         """
-        m, nw = self.model, self.nw
-        shapes = dict(base_position=3, base_quaternion=4, q=m.nq, base_linear_velocity=3,
-                      base_angular_velocity=3, qdot=m.nq)
-        try:
-            arrays = {k: np.array(getattr(state, k), dtype=float).reshape(n) for k, n in shapes.items()}
-        except (AttributeError, TypeError, ValueError) as exc:
-            raise CommandError(f'set_state: state must be a RoverState with shapes {shapes}: {exc}') from None
-        bad = [k for k, a in arrays.items() if not np.all(np.isfinite(a))]
-        if bad or not np.linalg.norm(arrays['base_quaternion']) > 1e-9:
-            raise CommandError(f'set_state: non-finite or zero field(s) {bad or ["base_quaternion"]}')
-        arrays['base_quaternion'] /= np.linalg.norm(arrays['base_quaternion'])
-        extra = {}
-        for name, value in (('plastic_sinkage', plastic_sinkage), ('wheel_torques', wheel_torques),
-                            ('slip', slip), ('skid', skid)):
-            if value is not None:
-                extra[name] = _vector(f'set_state: {name}', value, nw)
-        anchor = None
-        if friction_anchor is not None:
-            anchor = _vector('set_state: friction_anchor', np.ravel(friction_anchor), 2 * nw)
-            anchor = anchor.reshape(nw, 2)
-        self._state = _dyn.RoverState(**arrays)
-        st = self._state
-        if self._twist_mode:
-            # a body-twist ramp continues from the twist the installed wheels turn at
-            # (and the wheel commands follow it before the motors are preset)
-            self._limiter.value, self._limiter.rate = self._wheel_twist(), np.zeros(2)
-            self._apply_twist(self._limiter.value)
-        self._servos.reset(m.coupling[self._steer_full] @ st.q if self.ns else np.zeros(0))
-        mo = self._motors
-        tau = extra.get('wheel_torques', np.zeros(nw))
-        err = np.clip(self._cmd_w, -mo.max_speed, mo.max_speed) - st.qdot[self._wheel_red]
-        with np.errstate(divide='ignore', invalid='ignore'):
-            integral = np.where(mo.ki > 0, (tau - mo.kp * err) / np.where(mo.ki > 0, mo.ki, 1.0), 0.0)
-        mo.integral = np.clip(integral, -mo._i_max, mo._i_max)
-        sc = self._soilc
-        sc.reset()
-        self._split = False
-        self._fn_prev = np.full(nw, self._weight / nw)
-        self._w_bar = float(self._fn_prev.sum()) / nw
-        info = self._evaluate(st, update=False)[0]
-        sc.z_max = np.maximum(extra.get('plastic_sinkage', np.maximum(info['z'], 0.0)), 0.0)
-        self._slip_eff = extra['slip'] if 'slip' in extra else np.array(info['slip_inst'], dtype=float)
-        self._skid_eff = extra['skid'] if 'skid' in extra else np.array(info['skid_inst'], dtype=float)
-        self._dir_eff = np.array(info['dir_inst'], dtype=float)
-        self._slip_t, self._dir_t = self._slip_eff.copy(), self._dir_eff.copy()
-        self._slip_z = np.maximum(self._slip_eff, 0.0)
-        for _ in range(2):      # F_max and the mean normal force at this state's sinkages
-            info = self._evaluate(st, update=False)[0]
-            sc.f_max = np.where(sc.z_max > 0.0, np.array(info['fn_load'], dtype=float), 0.0)
-            self._fn_prev = np.array(info['fn'], dtype=float)
-            self._w_bar = float(self._fn_prev.sum()) / nw
-        if anchor is not None:
-            sc.anchor = anchor.copy()       # static friction as it held (Snapshot.friction_anchor)
-        self._last = self._evaluate(st, update=False)[0]
+        _inject.set_state(self, state, plastic_sinkage=plastic_sinkage,
+                          wheel_torques=wheel_torques, slip=slip, skid=skid,
+                          friction_anchor=friction_anchor)
