@@ -31,12 +31,13 @@ from terrasim_ros.core._numba import HAVE_NUMBA, numba
 from terrasim_ros.core._numba import jit as _jit
 from terrasim_ros.core._numba import drop_stale_cache as _drop_stale_cache
 from terrasim_ros.core import (_contact_kernels, _dynamics_kernels, _dynamics_terms_kernel,
-                               _engine_kernels, _step_layout, _terramechanics_kernels)
+                               _engine_kernels, _implicit_kernels, _step_layout,
+                               _terramechanics_kernels)
 
 # the step inlines the kernels of these modules: a change to them must recompile it
 _drop_stale_cache(__file__, [m.__file__ for m in (
     _contact_kernels, _dynamics_kernels, _dynamics_terms_kernel, _engine_kernels,
-    _step_layout, _terramechanics_kernels)])
+    _implicit_kernels, _step_layout, _terramechanics_kernels)])
 from terrasim_ros.core._contact_kernels import contacts_kernel
 from terrasim_ros.core._dynamics_terms_kernel import terms_into
 from terrasim_ros.core._engine_kernels import (commit_kernel, contact_motion_kernel,

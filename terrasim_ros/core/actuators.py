@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from terrasim_ros.core._engine_kernels import BRAKE_RATIO
+from terrasim_ros.core._implicit_kernels import BRAKE_RATIO
 
 __all__ = ['WheelMotors', 'SteeringServos', 'SPEED_BAND', 'BRAKE_RATIO']
 
