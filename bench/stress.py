@@ -14,8 +14,9 @@ failure and, last, exactly:
 body-twist commands (with the rover's command limits); ``max_stop_sinkage_jump_mm``:
 largest sinkage change of any wheel over a stop on flat ground (2 s after the
 stop command).  The line before it gives both for stops through the command
-limits alone, against issue 8's targets (F_N <= 1.5 static; sinkage change <=
-max(2 mm, 20 % of the static sinkage)).  Exits 1 if any run failed or went
+limits alone, out of a straight drive and out of a turn or an arc, against
+issue 8's targets for a stop (F_N <= 1.5 static; sinkage change <= max(2 mm,
+20 % of the static sinkage)).  Exits 1 if any run failed or went
 non-finite, 2 if no run ran.
 """
 from __future__ import annotations
@@ -74,9 +75,11 @@ def main(argv=None) -> int:
     print(f"substep_retries={sum(r['retries'] for r in rows)} max_wheel_speed_over_limit="
           f"{max(r['wlim'] for r in rows):.3f} max_rest_speed_m_s={max(r['rest'] for r in rows):.3f} "
           f"wall_s={time.perf_counter() - t0:.0f}")
-    print(f"limited stops on flat ground: max_fn_over_static={max(r['stop_fn'] for r in rows):.3f} "
-          f"(target 1.5) max_sinkage_jump_over_target={max(r['stop_jump'] for r in rows):.3f} "
-          f"(target 1: max(2 mm, 20 % of static sinkage))")
+    for kind in ('straight', 'turn'):
+        print(f"limited stops on flat ground out of a {kind}: max_fn_over_static="
+              f"{max(r['stop_fn'][kind] for r in rows):.3f} (target 1.5) "
+              f"max_sinkage_jump_over_target={max(r['stop_jump'][kind] for r in rows):.3f} "
+              f"(target 1: max(2 mm, 20 % of static sinkage))")
     nonfinite = sum(r['nonfinite'] for r in rows)
     print(f"stress runs={len(rows)} sim_hours={sum(r['t'] for r in rows) / 3600:.3f} "
           f"failures={len(fails)} nonfinite={nonfinite} dropouts={sum(r['dropouts'] for r in rows)} "

@@ -48,9 +48,10 @@ class DriveResult:
     max_fn_over_static: float = 0.0    # flat terrain, body-twist commands only
     max_stop_sinkage_jump_mm: float = 0.0  # flat terrain: sinkage change over a stop
     # flat terrain, stops through the command limits (issue 8's stop criteria):
-    # max F_N / static F_N, and max sinkage change / max(2 mm, 20 % static sinkage)
-    limited_stop_fn_over_static: float = 0.0
-    limited_stop_jump_over_target: float = 0.0
+    # max F_N / static F_N, and max sinkage change / max(2 mm, 20 % static sinkage);
+    # straight: out of a straight drive (wz = 0), turn: out of a turn or an arc
+    limited_stop_fn_over_static: dict = field(default_factory=lambda: {'straight': 0.0, 'turn': 0.0})
+    limited_stop_jump_over_target: dict = field(default_factory=lambda: {'straight': 0.0, 'turn': 0.0})
     max_wheel_speed_over_limit: float = 0.0  # max |w| / max_speed
     max_rest_speed: float = 0.0    # flat terrain: |v| + 0.35 m |yaw rate| (m/s) from 1.5 s after a stop command
     substep_retries: int = 0
@@ -122,7 +123,8 @@ def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
             command(sim, vx, wz, raw)
             moving_before = prev_cmd is not None and (prev_cmd[0] != 0.0 or prev_cmd[1] != 0.0)
             if flat and moving_before and vx == 0.0 and wz == 0.0:
-                stop_ref = (sim.snapshot().sinkage.copy(), min(t_end, sim.time + 2.0))
+                stop_ref = (sim.snapshot().sinkage.copy(), min(t_end, sim.time + 2.0),
+                            'straight' if prev_cmd[1] == 0.0 else 'turn')
             rest_from = sim.time + 1.5 if flat and vx == 0.0 and wz == 0.0 else None
             prev_cmd = (vx, wz)
             while sim.time < t_end - 1e-9:
@@ -154,10 +156,11 @@ def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
                     jump = float(np.abs(s.sinkage - stop_ref[0]).max()) * 1e3
                     res.max_stop_sinkage_jump_mm = max(res.max_stop_sinkage_jump_mm, jump)
                     if not raw:
-                        res.limited_stop_jump_over_target = max(
-                            res.limited_stop_jump_over_target, 1e-3 * jump / jump_target)
-                        res.limited_stop_fn_over_static = max(
-                            res.limited_stop_fn_over_static,
+                        kind = stop_ref[2]
+                        res.limited_stop_jump_over_target[kind] = max(
+                            res.limited_stop_jump_over_target[kind], 1e-3 * jump / jump_target)
+                        res.limited_stop_fn_over_static[kind] = max(
+                            res.limited_stop_fn_over_static[kind],
                             float((s.normal_forces / static).max()))
                     if s.time >= stop_ref[1] - 1e-9:
                         stop_ref = None
