@@ -98,8 +98,9 @@ class NodeProcess:
         return self.log.read_text(errors='replace') if self.log is not None and \
             self.log.exists() else ''
 
-    def stop(self, sig=signal.SIGINT, timeout: float = 15.0) -> int:
-        """Send ``sig`` and wait; SIGKILL after ``timeout``.  Returns the exit code."""
+    def stop(self, sig=signal.SIGINT, timeout: float = 60.0) -> int:
+        """Send ``sig`` and wait; SIGKILL after ``timeout`` (s; generous: a loaded machine
+        can take many seconds to close a bag).  Returns the exit code."""
         if self.proc is None:
             return 0
         if self.proc.poll() is None:
@@ -116,6 +117,12 @@ class NodeProcess:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+#: Default deadline (s) of the Probe's waits and calls.  Generous on purpose:
+#: on a loaded machine DDS discovery of a new endpoint takes up to ~10 s and a
+#: service may wait for the physics thread; a deadline only bounds a failure.
+TIMEOUT = 60.0
 
 
 class Probe:
@@ -178,7 +185,7 @@ class Probe:
             for k in ([topic] if topic else list(self.received)):
                 self.received[k] = []
 
-    def wait_for(self, predicate: Callable[[], bool], timeout: float = 10.0,
+    def wait_for(self, predicate: Callable[[], bool], timeout: float = TIMEOUT,
                  what: str = 'condition') -> None:
         deadline = time.monotonic() + timeout
         while not predicate():
@@ -186,7 +193,7 @@ class Probe:
                 raise TimeoutError(f'{what} not met within {timeout} s')
             time.sleep(0.01)
 
-    def wait_messages(self, topic: str, n: int = 1, timeout: float = 10.0) -> list:
+    def wait_messages(self, topic: str, n: int = 1, timeout: float = TIMEOUT) -> list:
         self.wait_for(lambda: len(self.received.get(topic, [])) >= n, timeout,
                       f'{n} message(s) on {topic}')
         return self.messages(topic)
@@ -199,7 +206,7 @@ class Probe:
     def service(self, name: str) -> str:
         return name if name.startswith('/') else f'{self.target}/{name}'
 
-    def call(self, srv_type, name: str, request=None, timeout: float = 10.0):
+    def call(self, srv_type, name: str, request=None, timeout: float = TIMEOUT):
         """Call a service (``name`` relative to the simulator node, e.g. ``'reset'``)."""
         full = self.service(name)
         client = self._clients.get(full)
@@ -211,7 +218,7 @@ class Probe:
         self.wait_for(future.done, timeout, f'response of {full}')
         return future.result()
 
-    def set_parameters(self, values: dict, timeout: float = 10.0) -> list:
+    def set_parameters(self, values: dict, timeout: float = TIMEOUT) -> list:
         """Set parameters of the simulator; return the SetParametersResult list."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
@@ -219,7 +226,7 @@ class Probe:
         req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
         return list(self.call(SetParameters, 'set_parameters', req, timeout).results)
 
-    def get_parameters(self, names: list, timeout: float = 10.0) -> dict:
+    def get_parameters(self, names: list, timeout: float = TIMEOUT) -> dict:
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
         req = GetParameters.Request(names=list(names))
@@ -236,8 +243,11 @@ class Probe:
         self._thread.join(timeout=2.0)
 
 
-def wait_ready(probe: Probe, proc: NodeProcess, timeout: float = 60.0) -> None:
-    """Wait until the simulator publishes /clock (and its services exist); fail fast if it died."""
+def wait_ready(probe: Probe, proc: NodeProcess, timeout: float = 300.0) -> None:
+    """Wait until the simulator publishes /clock; fail fast if it died.
+
+    ``timeout`` (s) is generous: a node's start-up (imports, numba cache, DDS
+    discovery) has taken over 60 s on a loaded 2-core machine."""
     from rosgraph_msgs.msg import Clock
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     if '/clock' not in probe.received:
