@@ -88,28 +88,55 @@ def sim_now(probe):
 
 
 def wait_sim(probe, seconds, timeout=None):
-    """Wait until ``seconds`` of simulated time have passed."""
+    """Wait until ``seconds`` of simulated time have passed (the deadline, in wall
+    time, is generous: a loaded node may run well below real time)."""
     t0 = sim_now(probe)
-    probe.wait_for(lambda: sim_now(probe) >= t0 + seconds, timeout or 5 + 8 * seconds,
+    probe.wait_for(lambda: sim_now(probe) >= t0 + seconds, timeout or 30 + 10 * seconds,
                    f'{seconds} s of simulated time')
 
 
 def drive(probe, pub, msg, seconds, rate=20.0):
-    """Publish ``msg`` at ``rate`` Hz (wall) for ``seconds`` of simulated time."""
+    """Publish ``msg`` at ``rate`` Hz (wall) for ``seconds`` of simulated time.
+
+    A stall of this process longer than the node's cmd_timeout (in simulated
+    time) lets a cmd_vel time out mid-drive: tests that judge a cmd_vel drive
+    run with a cmd_timeout of a few seconds (arrays never time out).
+    """
     # a new publisher's first messages are lost until DDS has matched it
-    probe.wait_for(lambda: pub.get_subscription_count() > 0, 10, 'subscriber matched')
+    probe.wait_for(lambda: pub.get_subscription_count() > 0, 60, 'subscriber matched')
     t0 = sim_now(probe)
-    deadline = time.monotonic() + 5 + 8 * seconds
+    deadline = time.monotonic() + 30 + 10 * seconds
     while sim_now(probe) < t0 + seconds:
         pub.publish(msg)
         time.sleep(1.0 / rate)
         assert time.monotonic() < deadline, 'simulated time does not advance'
 
 
+def odom_after(probe, t, topic='/odom', timeout=60.0):
+    """The newest message on ``topic`` once one stamped after ``t`` (s, sim time) arrived.
+
+    /clock and /odom are different DDS writers: the newest /odom received may
+    be older than the newest /clock, so a test judging the state after an event
+    waits for a message stamped after it instead of for an amount of time.
+    """
+    probe.wait_for(lambda: any(t_of(m.header.stamp) > t for m in probe.messages(topic)[-5:]),
+                   timeout, f'{topic} stamped after t={t:.3f} s')
+    return probe.last(topic)
+
+
+def stepped_to(res):
+    """Simulated time (s) in a ~/step reply ('stepped to t=12.340000 s')."""
+    assert res.success, res.message
+    return float(res.message.split('t=')[1].split()[0])
+
+
 def reset(probe):
+    """~/reset; returns the simulated time (s) of the reset, once an /odom after it arrived."""
     res = probe.call(Trigger, 'reset')
     assert res.success, res.message
-    wait_sim(probe, 0.3)
+    t = float(res.message.split(' at t=')[1].split()[0])   # '... at t=12.345 s'
+    odom_after(probe, t + 0.3)
+    return t
 
 
 def diag_value(probe, key, name_suffix='simulator'):
@@ -120,7 +147,7 @@ def diag_value(probe, key, name_suffix='simulator'):
     raise KeyError(name_suffix)
 
 
-def fresh_diagnostics(probe, timeout=5.0):
+def fresh_diagnostics(probe, timeout=30.0):
     n = len(probe.messages('/diagnostics'))
     probe.wait_messages('/diagnostics', n + 1, timeout)
     return probe.last('/diagnostics')
@@ -140,7 +167,8 @@ def test_clock_increases_and_publish_rate_at_real_time(sim):
     _, probe = sim
     probe.clear('/odom')
     probe.clear('/clock')
-    time.sleep(3.0)
+    probe.wait_for(lambda: len(probe.messages('/clock')) > 20 and
+                   len(probe.messages('/odom')) > 20, 60, '20 /clock and /odom messages')
     clocks = [t_of(m.clock) for m in probe.messages('/clock')]
     assert len(clocks) > 10
     assert all(b > a for a, b in zip(clocks, clocks[1:])), 'clock not strictly increasing'
@@ -181,14 +209,17 @@ def test_parameters_ranges_and_read_only(sim):
 def test_pause_step_reset(sim):
     _, probe = sim
     assert probe.call(SetBool, 'set_paused', SetBool.Request(data=True)).success
-    time.sleep(0.3)
-    t0 = sim_now(probe)
-    time.sleep(0.4)
-    assert sim_now(probe) == t0, 'clock advanced while paused'
-    res = probe.call(Trigger, 'step')
-    assert res.success, res.message
-    probe.wait_for(lambda: sim_now(probe) > t0, 5, 'clock after step')
-    assert sim_now(probe) == pytest.approx(t0 + 1.0 / PUBLISH_RATE, abs=1e-6)
+    # The publish period in progress at the pause still ends, whenever a loaded
+    # node gets to it; ~/step answers after it and its own period, with the time
+    # stepped to: every check below is against such a reply, not a wall-clock wait.
+    t1 = stepped_to(probe.call(Trigger, 'step'))
+    probe.wait_for(lambda: sim_now(probe) >= t1 - 1e-6, 60, 'clock after the step')
+    time.sleep(0.5)
+    assert sim_now(probe) == pytest.approx(t1, abs=1e-6), 'clock advanced while paused'
+    t2 = stepped_to(probe.call(Trigger, 'step'))
+    probe.wait_for(lambda: sim_now(probe) >= t2 - 1e-6, 60, 'clock after the step')
+    assert t2 == pytest.approx(t1 + 1.0 / PUBLISH_RATE, abs=2e-6)
+    assert sim_now(probe) == pytest.approx(t2, abs=1e-6)
     assert probe.call(SetBool, 'set_paused', SetBool.Request(data=False)).success
     assert not probe.call(Trigger, 'step').success          # only while paused
     # drive away, then reset: back to the initial pose, time goes on
@@ -197,8 +228,10 @@ def test_pause_step_reset(sim):
     fwd.linear.x = 0.3
     drive(probe, pub, fwd, 1.0)
     t_before = sim_now(probe)
-    reset(probe)
-    odom = probe.last('/odom')
+    moved = probe.last('/odom').pose.pose.position
+    assert moved.x > 0.03, moved                 # so that the reset has something to undo
+    t_reset = reset(probe)
+    odom = odom_after(probe, t_reset)
     assert abs(odom.pose.pose.position.x) < 0.02 and abs(odom.pose.pose.position.y) < 0.02
     assert t_of(odom.header.stamp) > t_before
 
@@ -259,8 +292,8 @@ def test_load_dem_result_codes_and_success(sim, tmp_path):
     assert res.map.info.origin.position.y == pytest.approx(-4.05)
     assert len(res.map.data) == 81 * 81 and set(res.map.data) == {0}
     probe.wait_messages('/terrain', markers + 1, 60)
-    wait_sim(probe, 0.5)
-    z_new = probe.last('/odom').pose.pose.position.z
+    t_load = t_of(probe.last('/terrain').header.stamp)      # set down on the plateau
+    z_new = odom_after(probe, t_load + 0.5).pose.pose.position.z
     assert z_new - z_flat == pytest.approx(0.3, abs=0.03)
     # back to a flat terrain for the following tests
     flat = _asc(tmp_path / 'flat.asc', np.zeros((81, 81)), xll=-4.05, yll=-4.05)
@@ -348,7 +381,7 @@ def test_cmd_vel_flood_keeps_physics_rate_and_memory(sim):
 ])
 def test_bad_start_up_parameter_exits_with_one_clear_line(tmp_path, ros_env, params, text):
     proc = NodeProcess(params, env=ros_env, log=tmp_path / 'node.log').start()
-    code = proc.proc.wait(60)
+    code = proc.proc.wait(300)                  # start-up takes long on a loaded machine
     out = proc.output()
     assert code == 1, out[-2000:]
     assert 'cannot start' in out and text in out

@@ -13,8 +13,8 @@ rclpy = pytest.importorskip('rclpy')
 from geometry_msgs.msg import Twist  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from test_node import (ROLLING_RADIUS, WHEELS, diag_value, drive, fresh_diagnostics, reset,  # noqa: E402
-                       sim_now, start_node, t_of, trapezoid, wait_sim, yaw_of)
+from test_node import (ROLLING_RADIUS, WHEELS, diag_value, drive, fresh_diagnostics,  # noqa: E402
+                       odom_after, reset, start_node, t_of, trapezoid, yaw_of)
 
 pytestmark = pytest.mark.ros
 
@@ -24,9 +24,30 @@ def sim(tmp_path_factory, ros_env):
     yield from start_node(tmp_path_factory, ros_env)
 
 
+#: cmd_timeout (s of simulated time) while a test drives with cmd_vel: at real
+#: time, a stall of this process longer than it would time a drive out midway
+DRIVE_TIMEOUT = 3.0
+
+
+def simulator_values(arr):
+    """{key: value} of the simulator's status in a DiagnosticArray."""
+    for st in arr.status:
+        if st.name.endswith('simulator'):
+            return {kv.key: kv.value for kv in st.values}
+    raise KeyError('simulator')
+
+
 @pytest.mark.slow
 def test_forward_then_turn_then_stop_after_timeout(sim):
     _, probe = sim
+    assert probe.set_parameters({'cmd_timeout': DRIVE_TIMEOUT})[0].successful
+    try:
+        _forward_turn_stop(probe)
+    finally:
+        assert probe.set_parameters({'cmd_timeout': 0.5})[0].successful
+
+
+def _forward_turn_stop(probe):
     reset(probe)
     pub = probe.publisher('/cmd_vel', Twist)
     fwd = Twist()
@@ -76,33 +97,45 @@ def test_forward_then_turn_then_stop_after_timeout(sim):
     v = {n: last_js.velocity[last_js.name.index(n)] for n in WHEELS}
     assert v['wheel_2_joint'] > v['wheel_1_joint'] and v['wheel_4_joint'] > v['wheel_3_joint']
 
-    # --- stop: no command for cmd_timeout (0.5 s) -> the body twist is set to
-    # zero and the command limiter ramps the wheels down (angular deceleration
-    # 1.5 rad/s^2, jerk 15 rad/s^3: about 0.4 s from this turn), so the
-    # commanded speeds (per wheel in diagnostics) are 0 from 0.5 + 1 s on;
-    # then the rover stops.  Diagnostics come once per wall-clock second, so
-    # wait (in simulated time) until one is stamped in that window.
-    t_last = sim_now(probe)
+    # --- stop: no command for cmd_timeout -> the body twist is set to zero and
+    # the command limiter ramps the wheels down (angular deceleration 1.5 rad/s^2,
+    # jerk 15 rad/s^3: about 0.4 s from this turn), so the commanded speeds (per
+    # wheel in diagnostics) are 0 from cmd_timeout + 1 s on; then the rover stops.
+    # The last command's time is the node's own (diagnostics: stamp - command_age),
+    # not when this process stopped publishing.  Diagnostics come once per
+    # wall-clock second: wait (in simulated time) until one is stamped late enough.
     tw = probe.last('/odom').twist.twist.linear
     v_driving = math.hypot(tw.x, tw.y)
     n_diag = len(probe.messages('/diagnostics'))
-    wait_sim(probe, 2.5)
-    probe.wait_for(lambda: any(t_of(a.header.stamp) >= t_last + 1.5
-                               for a in probe.messages('/diagnostics')[n_diag:]),
-                   60, 'a diagnostics message 1.5 s after the last command')
+
+    def last_command():
+        """Newest command time (s) the node reported after the drive, or None."""
+        times = [t_of(a.header.stamp) - float(simulator_values(a)['command_age'])
+                 for a in probe.messages('/diagnostics')[n_diag:]]
+        return max(times) if times else None
+
+    def stop_seen():
+        t_cmd = last_command()
+        return t_cmd is not None and any(
+            t_of(a.header.stamp) >= t_cmd + DRIVE_TIMEOUT + 1.5
+            for a in probe.messages('/diagnostics')[n_diag:])
+    probe.wait_for(stop_seen, 60 + 10 * DRIVE_TIMEOUT,
+                   'a diagnostics message 1.5 s after the cmd_vel timeout')
+    t_cmd = last_command()
     commanded = {}
     for arr in probe.messages('/diagnostics')[n_diag:]:
         t = t_of(arr.header.stamp)
         commanded[t] = [float({kv.key: kv.value for kv in st.values}['commanded_speed'])
                         for st in arr.status[1:]]
-    early = [v for t, v in commanded.items() if t < t_last + 0.45]
-    late = [v for t, v in commanded.items() if t >= t_last + 1.5]
-    assert late and all(c == 0.0 for v in late for c in v), commanded
-    assert all(max(abs(c) for c in v) > 0.5 for v in early), commanded
-    # ... and the rover comes to rest: wheels and body (2.5 s after the last command)
-    js = probe.last('/joint_states')
+    early = [v for t, v in commanded.items() if t_cmd <= t < t_cmd + DRIVE_TIMEOUT - 0.05]
+    late = [v for t, v in commanded.items() if t >= t_cmd + DRIVE_TIMEOUT + 1.0]
+    assert early and late, (t_cmd, commanded)
+    assert all(c == 0.0 for v in late for c in v), (t_cmd, commanded)
+    assert all(max(abs(c) for c in v) > 0.5 for v in early), (t_cmd, commanded)
+    # ... and the rover comes to rest: wheels and body, 2 s after the timeout
+    js = odom_after(probe, t_cmd + DRIVE_TIMEOUT + 2.0, '/joint_states')
     assert max(abs(js.velocity[js.name.index(w)]) for w in WHEELS) < 0.3
-    tw = probe.last('/odom').twist.twist.linear
+    tw = odom_after(probe, t_cmd + DRIVE_TIMEOUT + 2.0).twist.twist.linear
     assert math.hypot(tw.x, tw.y) < 0.05 and math.hypot(tw.x, tw.y) < 0.3 * v_driving
 
 
@@ -119,8 +152,8 @@ def test_wheel_array_commands_and_clamping(sim):
     js = probe.last('/joint_states')
     for w in WHEELS:
         assert js.velocity[js.name.index(w)] == pytest.approx(6.0, abs=0.8)
-    fresh_diagnostics(probe)
-    assert int(diag_value(probe, 'commands_clamped')) > before
+    probe.wait_for(lambda: int(diag_value(probe, 'commands_clamped')) > before, 60,
+                   'clamped commands counted in diagnostics')
 
 
 def test_bad_commands_are_rejected_and_the_last_good_one_holds(sim):
@@ -131,9 +164,11 @@ def test_bad_commands_are_rejected_and_the_last_good_one_holds(sim):
     cmd = probe.publisher('/cmd_vel', Twist)
     fresh_diagnostics(probe)
     rejected0 = int(diag_value(probe, 'commands_rejected'))
-    # the bad commands follow the good one at once: the checks below run well
-    # inside cmd_timeout (0.5 s), so only a bad command could change the speeds
+    # arrays hold (no timeout): only a bad command could change the speeds
     drive(probe, wheels, Float64MultiArray(data=[2.0] * 4), 1.2)
+    for pub in (steer, cmd):          # new writers lose their first messages until matched
+        probe.wait_for(lambda pub=pub: pub.get_subscription_count() > 0, 60,
+                       'subscriber matched')
     bad_twist = Twist()
     bad_twist.linear.x = math.nan
     bad = [(wheels, Float64MultiArray(data=[1.0, 1.0, 1.0])),           # wrong length
@@ -144,12 +179,15 @@ def test_bad_commands_are_rejected_and_the_last_good_one_holds(sim):
     for pub, msg in bad:
         pub.publish(msg)
         time.sleep(0.05)
-    wait_sim(probe, 0.1)
-    js = probe.last('/joint_states')
+    # every bad command is counted once a diagnostics message after them came ...
+    probe.wait_for(lambda: int(diag_value(probe, 'commands_rejected')) - rejected0 >= len(bad),
+                   60, f'{len(bad)} rejections in diagnostics')
+    arr = probe.last('/diagnostics')
+    assert int(diag_value(probe, 'commands_rejected')) - rejected0 == len(bad)
+    # ... and after them (by stamp) the wheels still turn at the last good command
+    js = odom_after(probe, t_of(arr.header.stamp), '/joint_states')
     for w in WHEELS:
         assert js.velocity[js.name.index(w)] == pytest.approx(2.0, abs=0.5)
-    fresh_diagnostics(probe)
-    assert int(diag_value(probe, 'commands_rejected')) - rejected0 == len(bad)
     out = proc.output()
     assert 'expected 4 values' in out or 'not finite' in out, out[-2000:]
 
