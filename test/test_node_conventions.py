@@ -12,7 +12,7 @@ rclpy = pytest.importorskip('rclpy')
 from geometry_msgs.msg import TwistStamped  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from test_node import LATCHED, WHEELS, start_node, wait_sim  # noqa: E402
+from test_node import LATCHED, WHEELS, odom_after, start_node, t_of  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -37,8 +37,8 @@ def sim(tmp_path_factory, ros_env):
 @needs_tf
 def test_tf_consumer_gets_odom_base_link_and_wheel_links(sim):
     _, probe = sim
-    probe.wait_messages('/tf', 5, 20)
-    probe.wait_messages('/tf_static', 1, 20)
+    probe.wait_messages('/tf', 5, 60)          # subscribed after start-up: discovery first
+    probe.wait_messages('/tf_static', 1, 60)
     msg = probe.last('/tf')
     parent = {tf.child_frame_id: tf.header.frame_id for tf in msg.transforms}
     parent.update({tf.child_frame_id: tf.header.frame_id
@@ -61,7 +61,7 @@ def test_tf_type_hash_seen_by_a_subscriber_is_jazzys(sim):
     from rosbags.typesys import Stores, get_typestore
     _, probe = sim
     expected = get_typestore(Stores.ROS2_JAZZY).hash_rihs01('tf2_msgs/msg/TFMessage')
-    probe.wait_for(lambda: probe.node.get_publishers_info_by_topic('/tf'), 10, '/tf publisher')
+    probe.wait_for(lambda: probe.node.get_publishers_info_by_topic('/tf'), 60, '/tf publisher')
     infos = [i for i in probe.node.get_publishers_info_by_topic('/tf') if i.node_name == 'terrasim']
     assert infos and str(infos[0].topic_type_hash) == expected
 
@@ -70,11 +70,12 @@ def test_wheel_array_holds_like_forward_command_controller(sim):
     """One message (``ros2 topic pub --once``), then nothing: the wheels keep turning."""
     _, probe = sim
     pub = probe.publisher('/wheel_velocity_controller/commands', Float64MultiArray)
-    probe.wait_for(lambda: pub.get_subscription_count() > 0, 10, 'subscriber matched')
+    probe.wait_for(lambda: pub.get_subscription_count() > 0, 60, 'subscriber matched')
     pub.publish(Float64MultiArray(data=[2.0] * 4))
-    probe.wait_for(lambda: all(abs(v - 2.0) < 0.5 for v in _wheel_speeds(probe)), 30,
+    probe.wait_for(lambda: all(abs(v - 2.0) < 0.5 for v in _wheel_speeds(probe)), 60,
                    'wheels at 2 rad/s')
-    wait_sim(probe, 2.0)                                    # 4 x cmd_timeout
+    t_reached = t_of(probe.last('/joint_states').header.stamp)
+    odom_after(probe, t_reached + 2.0, '/joint_states')     # 4 x cmd_timeout later (by stamp)
     assert _wheel_speeds(probe) == pytest.approx([2.0] * 4, abs=0.5)
 
 
@@ -86,14 +87,17 @@ def _wheel_speeds(probe):
 def test_cmd_vel_type_mismatch_is_one_warning_naming_both_types(sim):
     proc, probe = sim
     pub = probe.publisher('/cmd_vel', TwistStamped)
-    for _ in range(40):                                     # about 4 s of wall time
+    # the node checks the graph once a second; discovery of this new publisher
+    # can take many seconds on a loaded machine: publish until it says so
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
         msg = TwistStamped()
         msg.twist.linear.x = 0.2
         pub.publish(msg)
         time.sleep(0.1)
         if 'geometry_msgs/msg/TwistStamped' in proc.output():
             break
-    time.sleep(2.5)                                         # two more checks of the graph
+    time.sleep(2.5)                        # more checks of the graph (under load maybe fewer)
     lines = [ln for ln in proc.output().splitlines() if 'publishes geometry_msgs/msg/TwistStamped' in ln]
     assert len(lines) == 1, proc.output()[-3000:]
     assert 'subscribes geometry_msgs/msg/Twist' in lines[0]

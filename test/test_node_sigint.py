@@ -41,13 +41,13 @@ def test_integer_parameters_are_accepted(tmp_path_factory, ros_env):
         # a string is still refused
         assert not probe.set_parameters({'real_time_factor': 'fast'})[0].successful
         probe.subscribe('/odom', Odometry)
-        odom = probe.wait_messages('/odom', 1, 20)[-1]
+        odom = probe.wait_messages('/odom', 1, 60)[-1]       # a new subscription: discovery
         assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == pytest.approx(
             (1.0, 2.0), abs=0.05)
         if TFMessage is not None:
             # publish_link_tf:=false: only the odom-rooted frames, no /tf_static
             probe.subscribe('/tf', TFMessage)
-            msg = probe.wait_messages('/tf', 2, 20)[-1]
+            msg = probe.wait_messages('/tf', 2, 60)[-1]
             assert {tf.header.frame_id for tf in msg.transforms} == {'odom'}
             assert not [i for i in probe.node.get_publishers_info_by_topic('/tf_static')
                         if i.node_name == 'terrasim']

@@ -8,18 +8,19 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from test_node import WHEELS, drive, start_node, wait_sim, yaw_of  # noqa: E402
+from test_node import WHEELS, drive, odom_after, reset, start_node, yaw_of  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
 
 def test_stamped_cmd_vel_initial_pose_and_wheel_order(tmp_path_factory, ros_env):
     from geometry_msgs.msg import TwistStamped
-    from std_srvs.srv import Trigger
     pose = [1.0, 0.5, 0.3]
     order = list(reversed(WHEELS))
+    # cmd_timeout 3 s: a stall of this process during the cmd_vel drive must not
+    # time it out (the timeout itself: test_node_dynamics)
     gen = start_node(tmp_path_factory, ros_env, cmd_vel_stamped=True, initial_pose=pose,
-                     wheel_joints=order)
+                     wheel_joints=order, cmd_timeout=3.0)
     _, probe = next(gen)
     try:
         odom = probe.wait_messages('/odom', 1, 60)[-1]
@@ -36,9 +37,7 @@ def test_stamped_cmd_vel_initial_pose_and_wheel_order(tmp_path_factory, ros_env)
         heading = math.atan2(p1.y - pose[1], p1.x - pose[0])
         assert moved > 0.1
         assert heading == pytest.approx(pose[2], abs=0.15)      # along the initial yaw
-        assert probe.call(Trigger, 'reset').success
-        wait_sim(probe, 0.2)
-        p2 = probe.last('/odom').pose.pose.position
+        p2 = odom_after(probe, reset(probe)).pose.pose.position
         assert (p2.x, p2.y) == pytest.approx(pose[:2], abs=0.02)
         # wheel commands are read in wheel_joints order (here wheel_4 ... wheel_1)
         from std_msgs.msg import Float64MultiArray

@@ -20,7 +20,7 @@ from simulation_interfaces.srv import (GetEntities, GetEntityState,  # noqa: E40
                                        ResetSimulation, SetEntityState, SetSimulationState,
                                        StepSimulation)
 
-from test_node import sim_now, start_node, wait_sim  # noqa: E402
+from test_node import odom_after, sim_now, start_node, t_of, wait_sim  # noqa: E402
 
 pytestmark = pytest.mark.ros
 ROVER = 'el_dorado_ii'
@@ -32,17 +32,18 @@ def sim(tmp_path_factory, ros_env):
     yield from start_node(tmp_path_factory, ros_env)
 
 
-def wait_paused(probe):
-    """Until /clock has stopped (the publish period in progress at the pause may still end)."""
-    import time
-    last = None
-    for _ in range(100):
-        now = sim_now(probe)
-        if now == last:
-            return
-        last = now
-        time.sleep(0.3)
-    raise AssertionError('/clock does not stop after pausing')
+def paused_time(probe):
+    """Simulated time (s) at which a just-paused simulation stands, once /clock shows it.
+
+    The publish period in progress at the pause still ends, whenever a loaded
+    node gets to it; GetEntityState is answered by the physics thread after it,
+    stamped with the simulated time, so no wall-clock wait guesses when /clock stops.
+    """
+    res = probe.call(GetEntityState, 'get_entity_state', GetEntityState.Request(entity=ROVER))
+    assert res.result.result == OK
+    t = t_of(res.state.header.stamp)
+    probe.wait_for(lambda: sim_now(probe) >= t - 1e-6, 60, f'/clock at t={t:.6f} s')
+    return t
 
 
 def state(probe):
@@ -75,6 +76,7 @@ def test_play_pause_stop_transitions_and_codes(sim):
     S = SimulationState
     R = SetSimulationState.Response
     assert state(probe) == S.STATE_PLAYING
+    probe.wait_for(lambda: sim_now(probe) > 1.0, 60, '1 s of simulated time')
     assert set_state(probe, S.STATE_PLAYING).result == R.ALREADY_IN_TARGET_STATE
     assert set_state(probe, S.STATE_PAUSED).result == OK
     assert state(probe) == S.STATE_PAUSED
@@ -86,8 +88,8 @@ def test_play_pause_stop_transitions_and_codes(sim):
     assert set_state(probe, S.STATE_PAUSED).result == R.INCORRECT_TRANSITION
     assert set_state(probe, S.STATE_NO_WORLD).result == R.INCORRECT_TRANSITION
     assert set_state(probe, S.STATE_PLAYING).result == OK
-    probe.wait_for(lambda: sim_now(probe) > 0.2 and sim_now(probe) < t0 + 5, 20,
-                   'time restarted and running')
+    # a /clock from the restarted time (below the time of the pause), running
+    probe.wait_for(lambda: 0.2 < sim_now(probe) < t0, 60, 'time restarted and running')
     assert state(probe) == S.STATE_PLAYING
 
 
@@ -97,15 +99,14 @@ def test_step_simulation_only_when_paused(sim):
     assert res.result.result == Result.RESULT_OPERATION_FAILED        # playing
     assert set_state(probe, SimulationState.STATE_PAUSED).result == OK
     try:
-        wait_paused(probe)
-        t0 = sim_now(probe)
+        t0 = paused_time(probe)
         res = probe.call(StepSimulation, 'step_simulation', StepSimulation.Request(steps=40))
         assert res.result.result == OK, res.result.error_message
         from test_node import PHYSICS_RATE
         # the 40 steps are 10 publish periods, each with its /clock; /clock is another
         # DDS writer than the service reply, so the last one may arrive after the reply
         expected = t0 + 40 / PHYSICS_RATE
-        probe.wait_for(lambda: sim_now(probe) >= expected - 1e-6, 10, 'clock after the steps')
+        probe.wait_for(lambda: sim_now(probe) >= expected - 1e-6, 60, 'clock after the steps')
         time.sleep(0.2)                            # paused: no period beyond the 40 steps
         assert sim_now(probe) == pytest.approx(expected, abs=1e-6)
         res = probe.call(StepSimulation, 'step_simulation', StepSimulation.Request(steps=0))
@@ -118,27 +119,35 @@ def test_simulate_steps_action_with_feedback(sim):
     from rclpy.action import ActionClient
     _, probe = sim
     client = ActionClient(probe.node, SimulateSteps, '/terrasim/simulate_steps')
-    assert client.wait_for_server(timeout_sec=10)
-    feedback = []
+    assert client.wait_for_server(timeout_sec=60)       # a new client: discovery first
+    # Feedback is read from its topic: feedback and result are different DDS
+    # writers, the last feedback may arrive after the result, and rclpy's
+    # ActionClient drops feedback that comes after the result it has.
+    topic = '/terrasim/simulate_steps/_action/feedback'
+    probe.subscribe(topic, SimulateSteps.Impl.FeedbackMessage)
+    probe.wait_for(lambda: probe.node.count_publishers(topic) > 0, 60, 'feedback publisher')
 
     def run(steps):
-        goal = client.send_goal_async(SimulateSteps.Goal(steps=steps),
-                                      feedback_callback=lambda f: feedback.append(f.feedback))
-        probe.wait_for(goal.done, 10, 'goal response')
+        goal = client.send_goal_async(SimulateSteps.Goal(steps=steps))
+        probe.wait_for(goal.done, 60, 'goal response')
         handle = goal.result()
         assert handle.accepted
         res = handle.get_result_async()
-        probe.wait_for(res.done, 30, 'action result')
-        return res.result()
-    out = run(10)                                    # playing: refused
+        probe.wait_for(res.done, 120, 'action result')
+        return res.result(), bytes(handle.goal_id.uuid)
+
+    def feedback(goal):
+        return [m.feedback for m in probe.messages(topic) if bytes(m.goal_id.uuid) == goal]
+    out, _ = run(10)                                 # playing: refused
     assert out.result.result.result == Result.RESULT_OPERATION_FAILED
     assert set_state(probe, SimulationState.STATE_PAUSED).result == OK
     try:
-        out = run(55)
+        out, goal = run(55)
         assert out.result.result.result == OK, out.result.result.error_message
-        assert feedback and feedback[-1].completed_steps == 55
-        assert feedback[-1].remaining_steps == 0
-        done = [f.completed_steps for f in feedback]
+        probe.wait_for(lambda: feedback(goal) and feedback(goal)[-1].completed_steps == 55,
+                       60, 'the feedback of 55 completed steps')
+        assert feedback(goal)[-1].remaining_steps == 0
+        done = [f.completed_steps for f in feedback(goal)]
         assert done == sorted(done) and len(done) >= 2
     finally:
         assert set_state(probe, SimulationState.STATE_PLAYING).result == OK
@@ -203,17 +212,24 @@ def test_get_and_set_entity_state(sim):
 def test_reset_simulation_scopes(sim):
     _, probe = sim
     R = ResetSimulation.Request
+    req = SetEntityState.Request(entity=ROVER)              # away from initial_pose first
+    req.state.pose.position.x, req.state.pose.orientation.w = 1.0, 1.0
+    assert probe.call(SetEntityState, 'set_entity_state', req).result.result == OK
     wait_sim(probe, 0.5)
     t_before = sim_now(probe)
     res = probe.call(ResetSimulation, 'reset_simulation', R(scope=R.SCOPE_STATE))
     assert res.result.result == OK
-    wait_sim(probe, 0.2)
-    assert sim_now(probe) > t_before                     # time goes on
-    p = probe.last('/odom').pose.pose.position
+    # GetEntityState is answered by the physics thread after the reset, stamped
+    got = probe.call(GetEntityState, 'get_entity_state', GetEntityState.Request(entity=ROVER))
+    t_reset = t_of(got.state.header.stamp)
+    assert t_reset > t_before                            # time goes on
+    q = got.state.pose.position
+    assert (q.x, q.y) == pytest.approx((0.0, 0.0), abs=0.02)
+    p = odom_after(probe, t_reset).pose.pose.position    # /odom from after the reset
     assert (p.x, p.y) == pytest.approx((0.0, 0.0), abs=0.02)   # initial_pose
     res = probe.call(ResetSimulation, 'reset_simulation', R(scope=R.SCOPE_SPAWNED))
     assert res.result.result == Result.RESULT_FEATURE_UNSUPPORTED
     t_before = sim_now(probe)
     res = probe.call(ResetSimulation, 'reset_simulation', R())      # default = all
     assert res.result.result == OK
-    probe.wait_for(lambda: sim_now(probe) < t_before, 10, 'time restarted')
+    probe.wait_for(lambda: sim_now(probe) < t_before, 60, 'time restarted')
