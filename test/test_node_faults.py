@@ -202,7 +202,9 @@ def test_simulation_error_state_step_reset(node):
     assert INJECTED_CAUSE in st.message and 'at /clock t=' in st.message
     t_err = float(values['error_clock_time'])
     assert t_err > 0.0
-    # /clock stops at the error (nothing is stepped)
+    # /clock stops at the error (nothing is stepped); /clock and /diagnostics are
+    # different writers, so the last /clock may arrive after the diagnostics
+    probe.wait_for(lambda: clock(probe) >= t_err - 0.1, WAIT, f'/clock at {t_err:.3f} s')
     t_stop = clock(probe)
     assert t_stop == pytest.approx(t_err, abs=0.1)
     res = probe.call(Trigger, 'step')
@@ -247,8 +249,12 @@ def test_test_hook_is_off_without_the_environment_variable(tmp_path, ros_env):
     probe = Probe('terrasim_fault_probe_nohook')
     try:
         wait_ready(probe, proc)
+        # /clock is one endpoint; the services are discovered on their own time
+        # (up to seconds under load): wait for those created around the hook's
+        want = {'/terrasim/reset', '/terrasim/set_recording', '/terrasim/set_parameters'}
+        probe.wait_for(lambda: want <= {n for n, _ in probe.node.get_service_names_and_types()},
+                       WAIT, 'the node\'s services')
         names = [n for n, _ in probe.node.get_service_names_and_types()]
-        assert '/terrasim/reset' in names
         assert not any('inject' in n for n in names), names
     finally:
         probe.close()
@@ -284,7 +290,7 @@ def test_physics_rate_outside_the_stable_range_is_refused(tmp_path, ros_env):
     proc = NodeProcess({'terrain': 'flat', 'physics_rate': 20.0}, env=ros_env,
                        log=tmp_path / 'node.log').start()
     try:
-        proc.proc.wait(WAIT)
+        proc.proc.wait(300)                 # start-up is slow on a loaded machine
     finally:
         code = proc.stop()
     assert code == 1

@@ -18,8 +18,18 @@ from terrasim_ros.node_harness import NodeProcess, Probe, wait_ready  # noqa: E4
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
-def _run(tmp_path, env, sig, seconds=2.0):
-    """Start a recording node, drive it for ``seconds`` of wall time, stop it with ``sig``."""
+def _clock(probe):
+    c = probe.last('/clock').clock
+    return c.sec + 1e-9 * c.nanosec
+
+
+def _run(tmp_path, env, sig, seconds=3.0):
+    """Start a recording node, drive it for ``seconds`` of simulated time, stop it with ``sig``.
+
+    cmd_vel goes out at 5 Hz once DDS has matched the publisher: the node's
+    subscription keeps 10 messages, so only a stall of the node of 2 s could
+    lose one (at 20 Hz, 0.5 s did).
+    """
     bags = tmp_path / 'bags'
     proc = NodeProcess({'terrain': 'flat', 'record': True, 'record_dir': str(bags),
                         'real_time_factor': 1.0}, env=env, log=tmp_path / 'node.log').start()
@@ -27,17 +37,19 @@ def _run(tmp_path, env, sig, seconds=2.0):
     try:
         wait_ready(probe, proc)
         pub = probe.publisher('/cmd_vel', Twist)
+        probe.wait_for(lambda: pub.get_subscription_count() > 0, 60, 'cmd_vel matched')
         msg = Twist()
         msg.linear.x = 0.2
         sent = 0
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < seconds:
+        t0 = _clock(probe)
+        deadline = time.monotonic() + 60 + 10 * seconds
+        while _clock(probe) < t0 + seconds:
             pub.publish(msg)
             sent += 1
-            time.sleep(0.05)
+            time.sleep(0.2)
+            assert time.monotonic() < deadline, 'simulated time does not advance'
         time.sleep(0.2)
-        last_clock = probe.last('/clock').clock
-        t_kill = last_clock.sec + 1e-9 * last_clock.nanosec
+        t_kill = _clock(probe)
     finally:
         probe.close()
         code = proc.stop(sig)
@@ -69,7 +81,7 @@ def test_bag_complete_after_sigint_and_sigterm(tmp_path, ros_env, sig):
                 assert reader.deserialize(raw, conn.msgtype).linear.x == pytest.approx(0.2)
     assert np.all(np.diff(clocks) > 0)
     assert clocks[-1] >= t_kill - 0.1
-    assert cmds >= 0.8 * sent
+    assert 0.8 * sent <= cmds <= sent, (cmds, sent)
     # mcap (seeking reader: the file has its summary and footer)
     with open(next(bag.glob('*.mcap')), 'rb') as f:
         reader = make_reader(f)
@@ -99,6 +111,9 @@ def test_bag_readable_after_sigkill(tmp_path, ros_env):
             pass
     assert clocks, 'nothing readable'
     assert np.all(np.diff(clocks) > 0)
-    # all but about the last second (flush period 0.5 s of wall time at rtf 1);
+    # all but about the last second: the flush period is 0.5 s of wall time; in
+    # simulated time add what a node behind its schedule steps at once to catch
+    # up (up to MAX_LAG s) after a stall under load.
     # log_time_order=False: the default sorts, reading everything before yielding
-    assert clocks[-1] >= t_kill - 1.2, (clocks[-1], t_kill)
+    from terrasim_ros.node import MAX_LAG
+    assert clocks[-1] >= t_kill - 1.2 - MAX_LAG, (clocks[-1], t_kill)
