@@ -333,17 +333,18 @@ import sys, time
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64
 from terrasim_ros.rosbag import BagWriter
-w = BagWriter(sys.argv[1])
+# chunks far larger than the run: only the timed flush makes data readable
+w = BagWriter(sys.argv[1], chunk_size=64 * 2**20)
 w.add_topic('/x', 'std_msgs/msg/Float64', 'sensor_data')
-t0 = time.monotonic()
 i = 0
 while True:
-    now = time.monotonic() - t0
-    while i * 1e-3 <= now:      # 1 kHz of simulated time, paced at real time
-        w.write('/x', serialize_message(Float64(data=float(i))), i * 1_000_000)
-        i += 1
+    # one message at a time, >= 1 ms apart, never a catch-up burst: however long
+    # this process is stalled, the writes since the last flush span at most the
+    # flush period (0.5 s) of wall time, so at most ~500 messages
+    w.write('/x', serialize_message(Float64(data=float(i))), i * 1_000_000)
+    i += 1
     print(i, flush=True)
-    time.sleep(0.002)
+    time.sleep(0.001)
 '''
 
 
@@ -380,7 +381,8 @@ def test_sigkill_loses_at_most_about_the_last_second(tmp_path):
         except Exception as exc:  # the truncated last record
             assert 'EndOfFile' in type(exc).__name__ or isinstance(exc, (EOFError, ValueError)), exc
     assert values == [float(i) for i in range(len(values))]
-    # Everything older than about one second (1000 messages) before the kill is there.
+    # Everything older than about the flush period (<= ~500 messages) before the kill
+    # is there; 1000 allowed.
     assert len(values) >= written - 1000, (len(values), written)
     # The library's own reader stops cleanly at the truncation.
     assert [m.data for _, _, m in read_messages(bag)] == values
