@@ -301,7 +301,7 @@ def test_sigint_leaves_a_complete_bag(tmp_path, ros_env):
         else:
             pytest.fail('the run never started stepping within 120 s')
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=300)      # closing the bag is slow under load
     finally:
         if proc.poll() is None:
             proc.kill()

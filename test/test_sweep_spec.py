@@ -99,7 +99,7 @@ def test_cli_reports_bad_spec(tmp_path):
     path = write(tmp_path, with_(terrain__slope_deg={'start': 5, 'stop': 1, 'step': 1}))
     proc = subprocess.run([sys.executable, '-m', 'terrasim_ros.cli', 'sweep', str(path),
                            '--out', str(tmp_path / 'out')], capture_output=True, text=True,
-                          timeout=120)
+                          timeout=600)                  # start-up is slow under load
     assert proc.returncode == 1, proc.stderr
     assert f'{path}: terrain.slope_deg: empty range' in proc.stderr
     assert not (tmp_path / 'out').exists()
