@@ -61,9 +61,13 @@ def test_tf_type_hash_seen_by_a_subscriber_is_jazzys(sim):
     from rosbags.typesys import Stores, get_typestore
     _, probe = sim
     expected = get_typestore(Stores.ROS2_JAZZY).hash_rihs01('tf2_msgs/msg/TFMessage')
-    probe.wait_for(lambda: probe.node.get_publishers_info_by_topic('/tf'), 60, '/tf publisher')
-    infos = [i for i in probe.node.get_publishers_info_by_topic('/tf') if i.node_name == 'terrasim']
-    assert infos and str(infos[0].topic_type_hash) == expected
+    # The endpoint and the name of the node it belongs to are discovered apart (the
+    # name comes with ros_discovery_info, seconds later under load): wait for both.
+    def ours():
+        return [i for i in probe.node.get_publishers_info_by_topic('/tf')
+                if i.node_name == 'terrasim']
+    probe.wait_for(ours, 60, "terrasim's /tf publisher")
+    assert str(ours()[0].topic_type_hash) == expected
 
 
 def test_wheel_array_holds_like_forward_command_controller(sim):

@@ -49,6 +49,10 @@ def test_integer_parameters_are_accepted(tmp_path_factory, ros_env):
             probe.subscribe('/tf', TFMessage)
             msg = probe.wait_messages('/tf', 2, 60)[-1]
             assert {tf.header.frame_id for tf in msg.transforms} == {'odom'}
+            # endpoints' node names come apart from the endpoints (ros_discovery_info):
+            # once /tf's is known as terrasim's, a /tf_static of terrasim's would be too
+            probe.wait_for(lambda: [i for i in probe.node.get_publishers_info_by_topic('/tf')
+                                    if i.node_name == 'terrasim'], 60, "terrasim's /tf publisher")
             assert not [i for i in probe.node.get_publishers_info_by_topic('/tf_static')
                         if i.node_name == 'terrasim']
     finally:
