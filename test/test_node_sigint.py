@@ -10,7 +10,7 @@ rclpy = pytest.importorskip('rclpy')
 
 from nav_msgs.msg import Odometry  # noqa: E402
 
-from test_node import start_node  # noqa: E402
+from test_node import PUBLISH_RATE, start_node  # noqa: E402
 from terrasim_ros.node_harness import NodeProcess, Probe, wait_ready  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -63,8 +63,12 @@ def test_command_limit_parameters(tmp_path_factory, ros_env):
     """diff_drive_controller-style cmd_vel limits: rover-file defaults, integer
     overrides, run-time changes, bad values refused; cmd_vel ramps at the limit."""
     from geometry_msgs.msg import Twist
-    gen = start_node(tmp_path_factory, ros_env, terrain='flat', real_time_factor=0,
-                     **{'linear.x.max_acceleration': 1, 'angular.z.max_jerk': 0})
+    # Real time, not as fast as possible: at real_time_factor 0 the node publishes
+    # hundreds of /odom a second and a loaded probe keeps only the newest of them
+    # (seen: the first moving sample received was already at 0.245 m/s).  A long
+    # cmd_timeout, so that a stall of this process does not interrupt the ramp.
+    gen = start_node(tmp_path_factory, ros_env, terrain='flat', real_time_factor=1,
+                     cmd_timeout=10, **{'linear.x.max_acceleration': 1, 'angular.z.max_jerk': 0})
     proc, probe = next(gen)
     try:
         names = ['linear.x.max_acceleration', 'linear.x.max_velocity', 'angular.z.max_jerk',
@@ -91,14 +95,17 @@ def test_command_limit_parameters(tmp_path_factory, ros_env):
             if moving and moving[-1][0] - moving[0][0] > 1.5:
                 break
         # Judged on every odom message the probe got, by its stamp, from the first
-        # one that moves, so neither polling nor discovery delay (sim time runs ahead
-        # of the wall clock at real_time_factor 0) changes what is measured.  The ramp
+        # one that moves, so neither polling nor discovery delay changes what is
+        # measured (the one before it must be one publish period earlier: the start
+        # of the ramp was received, not skipped).  The ramp
         # limits the wheels' rim speed, 0.2 m/s^2 from when the command arrived; on
         # flat ground a driven body trails its rims, so its speed stays under the
         # ramp (0.05 m/s of margin for the few steps before it moves 5 mm/s).  An
         # unramped 0.5 m/s step passes 0.3 m/s within a few tenths of a second.
         samples = stamped()
         start = next(t for t, v in samples if v > 0.005)
+        before = [t for t, v in samples if t < start]
+        assert before and start - before[-1] < 1.5 / PUBLISH_RATE, (before[-3:], start)
         window = [(t - start, v) for t, v in samples if start <= t <= start + 1.5]
         assert window[-1][0] > 1.0, window[-5:]
         over = [(t, v) for t, v in window if v > 0.2 * t + 0.05]
