@@ -10,7 +10,7 @@ rclpy = pytest.importorskip('rclpy')
 
 from nav_msgs.msg import Odometry  # noqa: E402
 
-from test_node import start_node  # noqa: E402
+from test_node import PUBLISH_RATE, start_node  # noqa: E402
 from terrasim_ros.node_harness import NodeProcess, Probe, wait_ready  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -41,14 +41,18 @@ def test_integer_parameters_are_accepted(tmp_path_factory, ros_env):
         # a string is still refused
         assert not probe.set_parameters({'real_time_factor': 'fast'})[0].successful
         probe.subscribe('/odom', Odometry)
-        odom = probe.wait_messages('/odom', 1, 20)[-1]
+        odom = probe.wait_messages('/odom', 1, 60)[-1]       # a new subscription: discovery
         assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == pytest.approx(
             (1.0, 2.0), abs=0.05)
         if TFMessage is not None:
             # publish_link_tf:=false: only the odom-rooted frames, no /tf_static
             probe.subscribe('/tf', TFMessage)
-            msg = probe.wait_messages('/tf', 2, 20)[-1]
+            msg = probe.wait_messages('/tf', 2, 60)[-1]
             assert {tf.header.frame_id for tf in msg.transforms} == {'odom'}
+            # endpoints' node names come apart from the endpoints (ros_discovery_info):
+            # once /tf's is known as terrasim's, a /tf_static of terrasim's would be too
+            probe.wait_for(lambda: [i for i in probe.node.get_publishers_info_by_topic('/tf')
+                                    if i.node_name == 'terrasim'], 60, "terrasim's /tf publisher")
             assert not [i for i in probe.node.get_publishers_info_by_topic('/tf_static')
                         if i.node_name == 'terrasim']
     finally:
@@ -59,8 +63,12 @@ def test_command_limit_parameters(tmp_path_factory, ros_env):
     """diff_drive_controller-style cmd_vel limits: rover-file defaults, integer
     overrides, run-time changes, bad values refused; cmd_vel ramps at the limit."""
     from geometry_msgs.msg import Twist
-    gen = start_node(tmp_path_factory, ros_env, terrain='flat', real_time_factor=0,
-                     **{'linear.x.max_acceleration': 1, 'angular.z.max_jerk': 0})
+    # Real time, not as fast as possible: at real_time_factor 0 the node publishes
+    # hundreds of /odom a second and a loaded probe keeps only the newest of them
+    # (seen: the first moving sample received was already at 0.245 m/s).  A long
+    # cmd_timeout, so that a stall of this process does not interrupt the ramp.
+    gen = start_node(tmp_path_factory, ros_env, terrain='flat', real_time_factor=1,
+                     cmd_timeout=10, **{'linear.x.max_acceleration': 1, 'angular.z.max_jerk': 0})
     proc, probe = next(gen)
     try:
         names = ['linear.x.max_acceleration', 'linear.x.max_velocity', 'angular.z.max_jerk',
@@ -87,14 +95,17 @@ def test_command_limit_parameters(tmp_path_factory, ros_env):
             if moving and moving[-1][0] - moving[0][0] > 1.5:
                 break
         # Judged on every odom message the probe got, by its stamp, from the first
-        # one that moves, so neither polling nor discovery delay (sim time runs ahead
-        # of the wall clock at real_time_factor 0) changes what is measured.  The ramp
+        # one that moves, so neither polling nor discovery delay changes what is
+        # measured (the one before it must be one publish period earlier: the start
+        # of the ramp was received, not skipped).  The ramp
         # limits the wheels' rim speed, 0.2 m/s^2 from when the command arrived; on
         # flat ground a driven body trails its rims, so its speed stays under the
         # ramp (0.05 m/s of margin for the few steps before it moves 5 mm/s).  An
         # unramped 0.5 m/s step passes 0.3 m/s within a few tenths of a second.
         samples = stamped()
         start = next(t for t, v in samples if v > 0.005)
+        before = [t for t, v in samples if t < start]
+        assert before and start - before[-1] < 1.5 / PUBLISH_RATE, (before[-3:], start)
         window = [(t - start, v) for t, v in samples if start <= t <= start + 1.5]
         assert window[-1][0] > 1.0, window[-5:]
         over = [(t, v) for t, v in window if v > 0.2 * t + 0.05]
