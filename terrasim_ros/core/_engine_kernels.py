@@ -25,10 +25,10 @@ from terrasim_ros.core import _implicit_kernels
 from terrasim_ros.core._numba import HAVE_NUMBA, drop_stale_cache as _drop_stale_cache, jit as _jit
 # the implicit step's kernels (re-exported: one import for the step's glue)
 from terrasim_ros.core._implicit_kernels import (  # noqa: F401
-    BRAKE_RATIO, _governor_choose, _governor_form, _governor_segment, active_set_into,
-    active_set_kernel, implicit_into, implicit_kernel, integrate_kernel, lu_solve)
+    active_set_into, active_set_kernel, governor_slopes, implicit_into, implicit_kernel,
+    integrate_kernel, lu_solve)
 
-# motor_kernel inlines BRAKE_RATIO: a change there must recompile it
+# motor_kernel inlines governor_slopes: a change there must recompile it
 _drop_stale_cache(__file__, [_implicit_kernels.__file__])
 
 __all__ = ['HAVE_NUMBA', 'contact_motion_kernel', 'soil_terms_kernel', 'soil_terms_into',
@@ -459,8 +459,7 @@ def motor_kernel(command, speed, kp, ki, max_torque, max_speed, i_max, integral,
         # back-driven; its slope enters the implicit step as damping
         band = band_frac * max_speed[i]
         g = max_torque[i] / band
-        s_hi = g if speed[i] <= max_speed[i] else BRAKE_RATIO * g
-        s_lo = g if speed[i] >= -max_speed[i] else BRAKE_RATIO * g
+        s_hi, s_lo = governor_slopes(speed[i], g, max_speed[i])
         hi = s_hi * (max_speed[i] - speed[i])
         lo = -s_lo * (max_speed[i] + speed[i])
         if t > hi:

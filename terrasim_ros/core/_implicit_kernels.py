@@ -21,8 +21,8 @@ import numpy as np
 
 from terrasim_ros.core._numba import HAVE_NUMBA, jit as _jit
 
-__all__ = ['HAVE_NUMBA', 'BRAKE_RATIO', 'implicit_kernel', 'implicit_into', 'active_set_kernel',
-           'active_set_into', 'integrate_kernel', 'lu_solve']
+__all__ = ['HAVE_NUMBA', 'BRAKE_RATIO', 'governor_slopes', 'implicit_kernel', 'implicit_into',
+           'active_set_kernel', 'active_set_into', 'integrate_kernel', 'lu_solve']
 
 #: Speed governor of the wheel motors beyond ``max_speed``: the braking line
 #: there is this many times steeper than the governor line below it, so a
@@ -71,6 +71,18 @@ def lu_solve(A, b, x):
 
 
 @_jit
+def governor_slopes(w, g, ms):
+    """Slopes (N m s/rad) of the speed governor's upper and lower limits at the
+    wheel speed ``w`` (rad/s): ``g`` up to ``max_speed`` ``ms`` (the governor
+    line), ``BRAKE_RATIO g`` beyond it (the braking line); the limits are
+    ``hi(w) = s_up (ms - w)`` and ``lo(w) = -s_down (ms + w)`` before clipping
+    to the motor's torque (motor_kernel, :func:`_governor_segment`)."""
+    s_up = g if w <= ms else BRAKE_RATIO * g
+    s_down = g if w >= -ms else BRAKE_RATIO * g
+    return s_up, s_down
+
+
+@_jit
 def _governor_segment(tau_w, damp_w, w0, w1, g, ms, tm):
     """The piece of wheel motor torque law that holds at ``w1`` (rad/s).
 
@@ -87,16 +99,15 @@ def _governor_segment(tau_w, damp_w, w0, w1, g, ms, tm):
     """
     tol = 1e-9 * tm
     t1 = tau_w - damp_w * (w1 - w0)
-    brake_up = w1 > ms
-    brake_down = w1 < -ms
-    up_line = (BRAKE_RATIO * g if brake_up else g) * (ms - w1)
-    down_line = -(BRAKE_RATIO * g if brake_down else g) * (ms + w1)
+    s_up, s_down = governor_slopes(w1, g, ms)
+    up_line = s_up * (ms - w1)
+    down_line = -s_down * (ms + w1)
     if t1 > min(max(up_line, -tm), tm) + tol:
         line = up_line
-        form = 5 if brake_up else 1
+        form = 1 if s_up == g else 5
     elif t1 < min(max(down_line, -tm), tm) - tol:
         line = down_line
-        form = 6 if brake_down else 3
+        form = 3 if s_down == g else 6
     else:
         return 0, tau_w, damp_w
     if line > tm:
