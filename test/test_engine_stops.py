@@ -71,6 +71,41 @@ def test_raw_wheel_step_to_zero_keeps_normal_forces_within_2_5x(rover, soil):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize('rover', ROVERS)
+@pytest.mark.parametrize('speed', (0.05, 0.08))
+def test_slow_braking_stop_digs_no_deeper_than_the_rest_loading_curve(rover, speed):
+    """A slow stop on deep sand, where the wheels brake at a rim speed of a few
+    mm/s (slip -0.25 to -0.75, a ratio of vanishing speeds): each wheel's
+    sinkage stays within 1.08 x the deeper of its sinkage before the stop and
+    the model's sinkage at slip 0 for the largest load it carried in the stop
+    (steady_state_sinkage, the paper's loading curve at rest).  Evaluated at
+    the braking slip itself, the loading curve dug the wheels 10-17 % deeper
+    (docs/engine.md, "Slow braking")."""
+    sim = Simulator(rover, 'dry_sand_lll', 'flat')
+    sim.reset(0.5, 0.5, 0.0)
+    w = sim.model.wheels[0]
+    geom = dict(radius=w.radius, width=w.width, lug_height=w.lug_height,
+                shearing_radius=w.shearing_radius, deformation_radius=w.deformation_radius)
+    sim.set_body_twist(speed, 0.0)
+    sim.step(int(round(4.0 / sim.dt)))
+    z_before = sim.snapshot().sinkage.copy()
+    sim.set_body_twist(0.0, 0.0)
+    fn_max = np.zeros(sim.nw)
+    z_max = np.zeros(sim.nw)
+    slip_min = 0.0
+    for _ in range(int(round(2.0 / sim.dt))):
+        sim.step(1)
+        s = sim.snapshot()
+        fn_max = np.maximum(fn_max, s.normal_forces)
+        z_max = np.maximum(z_max, s.sinkage)
+        slip_min = min(slip_min, float(s.slip.min()))
+    assert slip_min < -0.2                 # the wheels did brake at a large slip
+    z_rest = np.array([tm.steady_state_sinkage(load=float(f), slip=0.0, soil=sim.soil, **geom)
+                       for f in fn_max])
+    assert np.all(z_max <= 1.08 * np.maximum(z_before, z_rest)), z_max / np.maximum(z_before, z_rest)
+
+
+@pytest.mark.slow
 def test_body_twist_maps_through_rolling_radius():
     """At steady driving v = r_s w (1 - s) (definition of the driving slip); the
     command maps through r_s, so the commanded speed is reached at zero slip."""

@@ -40,6 +40,9 @@ __all__ = ['HAVE_NUMBA', 'contact_motion_kernel', 'soil_terms_kernel', 'soil_ter
 #: sinkage that carries a fraction f of F_max on fresh soil is ~ z_max f^0.8.
 #: Only the speed of the relaxation depends on it, not where it ends.
 _RUT_EXPONENT = 0.8
+#: Speed scale u = |(v_x, v_y, r w)| (m/s) below which a braking slip's effect on
+#: the loading curve fades (smoothstep of u / this; step.normal_slip).
+BRAKING_SLIP_FADE_SPEED = 0.08
 
 #: Layout of the kernels' parameter vector ``prm``.
 PARAMS = ('dt', 'kappa', 'zeta', 'v_eps', 'cohesion', 'friction', 'inv_k', 'inv_k_y',

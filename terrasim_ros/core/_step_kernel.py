@@ -40,7 +40,8 @@ _drop_stale_cache(__file__, [m.__file__ for m in (
     _implicit_kernels, _step_layout, _terramechanics_kernels)])
 from terrasim_ros.core._contact_kernels import contacts_kernel
 from terrasim_ros.core._dynamics_terms_kernel import terms_into
-from terrasim_ros.core._engine_kernels import (commit_kernel, contact_motion_kernel,
+from terrasim_ros.core._engine_kernels import (BRAKING_SLIP_FADE_SPEED, commit_kernel,
+                                               contact_motion_kernel,
                                                implicit_into, integrate_kernel, motor_kernel,
                                                soil_terms_into, active_set_into)
 from terrasim_ros.core._step_layout import buffer_views, state_views, unpack, workspace
@@ -225,15 +226,35 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         return 2
     split = sc[0] != 0.0
     w_bar = sc[1]
+    # the normal force at the transient slip, a braking one faded by the
+    # rest-blend weight at the step's start (step.normal_slip); the tangential
+    # outputs at the transient slip itself (a second evaluation where the two
+    # differ)
+    faded = False
     for i in range(2 * nw):
         k = i % nw
-        s2[i] = slip_eff[k]
+        se = slip_eff[k]
+        if se < 0.0:
+            rsp = r[k] * spin[k]
+            u = math.sqrt(v_c[k, 0] * v_c[k, 0] + v_c[k, 1] * v_c[k, 1] + rsp * rsp)
+            t = min(max(u / BRAKING_SLIP_FADE_SPEED, 0.0), 1.0)
+            s2[i] = t * t * (3.0 - 2.0 * t) * se
+            if s2[i] != se:
+                faded = True
+        else:
+            s2[i] = se
         b2[i] = skid_eff[k]
         d2[i] = dir_eff[k]
         ss2[i] = slip_z[k]
     if _forces(z2, s2, b2, d2, ss2, g2, sp, w_bar, kc, TM, f, cl, True, wb):
         return 2
     ft = f
+    if faded and not split:
+        for i in range(2 * nw):
+            s2[i] = slip_eff[i % nw]
+        ft = ftw
+        if _forces(z2, s2, b2, d2, ss2, g2, sp, w_bar, kc, TM, ft, cl2, True, wb):
+            return 2
     if split:
         for i in range(2 * nw):
             k = i % nw

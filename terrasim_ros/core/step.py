@@ -232,7 +232,9 @@ def soil_forces(sim, z_eff, v_c, spin, w_bar):
     Returns ``(motion, forces, tangential_forces)``: while the pre-slip state
     differs from the transient one (static-friction hand-over) the
     tangential outputs come from a second evaluation at the pre-slip state,
-    the normal force (slip-sinkage) always from the transient slip.
+    the normal force (slip-sinkage) always from the transient slip, faded
+    toward rest by :func:`normal_slip` (then the tangential outputs come from
+    a second evaluation at the transient slip itself).
     """
     geom = sim._geom2
     mot = _tm.wheel_motion(v_contact=v_c, omega=spin, radius=sim._rs,
@@ -240,12 +242,20 @@ def soil_forces(sim, z_eff, v_c, spin, w_bar):
     idx = sim._idx2
     b_eff = sim._skid_eff[idx]
     sz = sim._slip_z[idx]
-    f = _tm.wheel_soil_forces(sinkage=z_eff, slip=sim._slip_eff[idx], skid=b_eff,
+    s_n = normal_slip(sim, v_c, spin)
+    f = _tm.wheel_soil_forces(sinkage=z_eff, slip=s_n[idx], skid=b_eff,
                               soil=sim.soil, mean_normal_force=w_bar,
                               direction=sim._dir_eff[idx], gravity=sim._g,
                               sinkage_slip=sz, **geom)
     f = deep_sinkage(sim, f, z_eff, sz)
     ft = f
+    if not sim._split and np.any(s_n != sim._slip_eff):
+        # the tangential outputs keep the transient slip itself
+        ft = _tm.wheel_soil_forces(sinkage=z_eff, slip=sim._slip_eff[idx], skid=b_eff,
+                                   soil=sim.soil, mean_normal_force=w_bar,
+                                   direction=sim._dir_eff[idx], gravity=sim._g,
+                                   sinkage_slip=sz, **geom)
+        ft = deep_sinkage(sim, ft, z_eff, sz)
     if sim._split:
         # the transient skid is stored in the frame of the transient travel
         # sense (commit_kernel); where the pre-slip sense has the other sign,
@@ -258,6 +268,24 @@ def soil_forces(sim, z_eff, v_c, spin, w_bar):
                                    sinkage_slip=sz, **geom)
         ft = deep_sinkage(sim, ft, z_eff, sz)
     return mot, f, ft
+
+
+def normal_slip(sim, v_c, spin):
+    """Slip (nw,) at which the loading curve (the normal force) is evaluated:
+    the transient slip, where it brakes (``s < 0``) times the smoothstep
+    ``S(u / u_b)`` of the speed scale at the step's start (``u = |(v_x, v_y,
+    r w)|``, ``u_b = BRAKING_SLIP_FADE_SPEED`` = 0.08 m/s, inside the rest
+    blend's 0.1 m/s).  A braking slip's effect on the loading curve
+    (the angle of maximum stress moves back, the shear pulls the rim down)
+    so fades toward rest where the paper's tangential forces do, as braking
+    slip already leaves the sinkage exponent alone (``N = n0`` for ``s < 0``);
+    above ``u_b``, and for driving slip, it is the transient slip
+    (docs/engine.md, "Slow braking")."""
+    rsp = sim._r * spin
+    u = np.sqrt(v_c[:, 0] ** 2 + v_c[:, 1] ** 2 + rsp * rsp)
+    t = np.clip(u / _ek.BRAKING_SLIP_FADE_SPEED, 0.0, 1.0)
+    s = sim._slip_eff
+    return np.where(s < 0.0, t * t * (3.0 - 2.0 * t) * s, s)
 
 
 def deep_sinkage(sim, f, z, slip):
