@@ -16,7 +16,11 @@ largest sinkage change of any wheel over a stop on flat ground (2 s after the
 stop command).  The line before it gives both for stops through the command
 limits alone, out of a straight drive and out of a turn or an arc, against
 issue 8's targets for a stop (F_N <= 1.5 static; sinkage change <= max(2 mm,
-20 % of the static sinkage)).  Exits 1 if any run failed or went
+20 % of the static sinkage)), the largest dig-in over the same target
+(sinkage beyond both the sinkage before the stop and the static sinkage:
+a wheel unloaded while driving that returns to its static sinkage changes
+its sinkage without digging in), and how many drives with such a stop
+exceeded the sinkage target.  Exits 1 if any run failed or went
 non-finite, 2 if no run ran.
 """
 from __future__ import annotations
@@ -37,7 +41,8 @@ def _one(args):
                 nonfinite=r.nonfinite, dropouts=r.dropouts, fn=r.max_fn_over_static,
                 jump=r.max_stop_sinkage_jump_mm, wlim=r.max_wheel_speed_over_limit, rest=r.max_rest_speed,
                 retries=r.substep_retries, t=r.sim_time, mobility=r.mobility,
-                stop_fn=r.limited_stop_fn_over_static, stop_jump=r.limited_stop_jump_over_target)
+                stop_fn=r.limited_stop_fn_over_static, stop_jump=r.limited_stop_jump_over_target,
+                stop_digin=r.limited_stop_digin_over_target)
 
 
 def main(argv=None) -> int:
@@ -79,7 +84,10 @@ def main(argv=None) -> int:
         print(f"limited stops on flat ground out of a {kind}: max_fn_over_static="
               f"{max(r['stop_fn'][kind] for r in rows):.3f} (target 1.5) "
               f"max_sinkage_jump_over_target={max(r['stop_jump'][kind] for r in rows):.3f} "
-              f"(target 1: max(2 mm, 20 % of static sinkage))")
+              f"(target 1: max(2 mm, 20 % of static sinkage)) "
+              f"max_digin_over_target={max(r['stop_digin'][kind] for r in rows):.3f} "
+              f"over_target={sum(r['stop_jump'][kind] > 1.0 for r in rows)}/"
+              f"{sum(r['stop_fn'][kind] > 0.0 for r in rows)}")
     nonfinite = sum(r['nonfinite'] for r in rows)
     print(f"stress runs={len(rows)} sim_hours={sum(r['t'] for r in rows) / 3600:.3f} "
           f"failures={len(fails)} nonfinite={nonfinite} dropouts={sum(r['dropouts'] for r in rows)} "

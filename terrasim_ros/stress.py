@@ -52,6 +52,11 @@ class DriveResult:
     # straight: out of a straight drive (wz = 0), turn: out of a turn or an arc
     limited_stop_fn_over_static: dict = field(default_factory=lambda: {'straight': 0.0, 'turn': 0.0})
     limited_stop_jump_over_target: dict = field(default_factory=lambda: {'straight': 0.0, 'turn': 0.0})
+    # the same stops: dig-in, i.e. how far a wheel sank below both its sinkage
+    # before the stop and its static sinkage after the set-down, / the same target
+    # (a wheel unloaded while driving that returns to its static sinkage at rest
+    # changes its sinkage without digging in)
+    limited_stop_digin_over_target: dict = field(default_factory=lambda: {'straight': 0.0, 'turn': 0.0})
     max_wheel_speed_over_limit: float = 0.0  # max |w| / max_speed
     max_rest_speed: float = 0.0    # flat terrain: |v| + 0.35 m |yaw rate| (m/s) from 1.5 s after a stop command
     substep_retries: int = 0
@@ -159,6 +164,9 @@ def run_drive(drive: Drive, *, dt: float = None, record=None) -> DriveResult:
                         kind = stop_ref[2]
                         res.limited_stop_jump_over_target[kind] = max(
                             res.limited_stop_jump_over_target[kind], 1e-3 * jump / jump_target)
+                        digin = float((s.sinkage - np.maximum(stop_ref[0], s0.sinkage)).max())
+                        res.limited_stop_digin_over_target[kind] = max(
+                            res.limited_stop_digin_over_target[kind], digin / jump_target)
                         res.limited_stop_fn_over_static[kind] = max(
                             res.limited_stop_fn_over_static[kind],
                             float((s.normal_forces / static).max()))
