@@ -249,3 +249,18 @@ def test_recorded_wrenches_are_the_applied_ones_on_a_climb():
     # mean force error over the window, against the weight
     err = np.abs((p1 - p0) - impulse).max() / 2.0
     assert err < 1e-3 * weight, err
+
+
+@pytest.mark.slow
+def test_random_drive_stop_where_the_slip_of_vanishing_speeds_dug_a_wheel_in():
+    """Stress seed 680 (rocker_bogie_6w, toyoura_flat, stops through the command
+    limits): stopping from 0.065 m/s, one wheel's instantaneous slip climbed to
+    0.97 at a speed scale of 21 mm/s, and a sinkage slip relaxing toward it at
+    rest (not over travel) dug that wheel in from 8.1 to 25.0 mm at its static
+    load, 8.4 x the stop target.  The sinkage slip develops over travel only
+    (docs/engine.md, "Slip-sinkage")."""
+    from terrasim_ros.stress import random_drive, run_drive
+    r = run_drive(random_drive(680))
+    assert not r.failed
+    assert r.limited_stop_fn_over_static['straight'] > 0.0       # it has a limited stop
+    assert r.limited_stop_jump_over_target['straight'] <= 1.0, r.limited_stop_jump_over_target

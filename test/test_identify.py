@@ -192,14 +192,15 @@ def test_bag_points_of_a_wheel_travelling_backward_are_in_its_travel_frame(tmp_p
     from terrasim_ros.analysis.analyze import analyze_bag
     from terrasim_ros.analysis.identify import points_from_bag
     soil = load_soil(TRUTH)
-    # the force resists the reversing rover
-    rover, bag = _record(tmp_path / 'reverse', -1.0, 30.0, 6.0)
+    # the force resists the reversing rover; its slip-sinkage develops over
+    # wheel travel (docs/engine.md, "Slip-sinkage"), so the windows start at 6 s
+    rover, bag = _record(tmp_path / 'reverse', -1.0, 30.0, 9.0)
     series = analyze_bag(bag, terrain='flat', progress=False).series
-    late = series['t'] >= 3.0
+    late = series['t'] >= 6.0
     for wname in rover.wheel_names:
         assert np.all(series[f'dir_{wname}'][late] == -1.0)
     raw_fdp = np.mean([series[f'fdp_{wn}'][late].mean() for wn in rover.wheel_names])
-    pts = points_from_bag(bag, terrain='flat', t_min=3.0)
+    pts = points_from_bag(bag, terrain='flat', t_min=6.0)
     assert len(pts) >= 8
     assert raw_fdp < -2.0 and np.all(pts.F_DP > 2.0) and np.all(pts.slip > 0.0)
     pr = predict(pts, _geometry(), soil)

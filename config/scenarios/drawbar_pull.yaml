@@ -10,7 +10,7 @@ rover: el_dorado_ii
 soil: toyoura_flat
 terrain: flat
 initial_pose: {x: 0.0, y: 0.0, yaw: 0.0}
-duration: 12.0
+duration: 24.0
 publish_rate: 50
 inputs:
   schedule:
@@ -20,4 +20,4 @@ inputs:
 experiment:
   kind: drawbar_pull
   resistance: [0, 10, 20, 30, 40, 50, 60]   # N
-  steady_from: 8.0                          # s: steady-state averaging window start
+  steady_from: 16.0                         # s: steady-state averaging window start

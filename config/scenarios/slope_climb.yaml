@@ -8,7 +8,7 @@ rover: el_dorado_ii
 soil: toyoura_slope
 terrain: slope:9
 initial_pose: {x: 0.5, y: 0.0, yaw: 0.0}
-duration: 12.0
+duration: 24.0
 publish_rate: 50
 inputs:
   schedule:
@@ -17,4 +17,4 @@ inputs:
 experiment:
   kind: slope_climb
   slopes_deg: [0, 3, 6, 9, 12, 15]
-  steady_from: 8.0
+  steady_from: 16.0

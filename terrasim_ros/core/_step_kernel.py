@@ -479,7 +479,7 @@ def step_once(mc, tc, gc, mot, srv, lim, cm, kc, ix, fx, prm, sp,
         rr = r[i]
         ze = min(max(z_eff[i], 0.0), rr)
         length = kc[1] * max(math.sqrt(ze * (2.0 * rr - ze)), 0.05 * rr)
-        k = math.exp(-(aux[2, i] / length + 1.0 / kc[2]) * dt)
+        k = math.exp(-(aux[2, i] / length) * dt)
         tg = max(mo[0, i], 0.0)
         slip_z[i] = tg + (slip_z[i] - tg) * k
     # normal forces, state, energy

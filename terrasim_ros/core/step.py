@@ -311,12 +311,14 @@ def relax_sinkage_slip(sim, info) -> None:
     """Advance the sinkage slip (the slip that sets the sinkage exponent N):
     a first-order lag toward the instantaneous driving slip ``max(s, 0)``
     over a wheel travel of ``SINKAGE_SLIP_LENGTH`` contact-patch
-    half-lengths, fading at rest like the transient slip (docs/engine.md,
+    half-lengths (the speed scale ``u`` times ``dt``), and over travel only:
+    at rest it holds, and a wheel slowing to rest, whose slip is a ratio of
+    vanishing speeds, does not dig in at that slip (docs/engine.md,
     "Slip-sinkage")."""
     r = sim._r
     ze = np.clip(info['z_eff'], 0.0, r)
     length = SINKAGE_SLIP_LENGTH * np.maximum(np.sqrt(ze * (2.0 * r - ze)), 0.05 * r)
-    k = np.exp(-(info['speed'] / length + 1.0 / SLIP_REST_TIME) * sim.dt)
+    k = np.exp(-(info['speed'] / length) * sim.dt)
     tgt = np.maximum(info['slip_inst'], 0.0)
     sim._slip_z = tgt + (sim._slip_z - tgt) * k
 
