@@ -52,8 +52,8 @@ class DriveResult:
     # straight: out of a straight drive (wz = 0), turn: out of a turn or an arc
     limited_stop_fn_over_static: dict = field(default_factory=lambda: {'straight': 0.0, 'turn': 0.0})
     limited_stop_jump_over_target: dict = field(default_factory=lambda: {'straight': 0.0, 'turn': 0.0})
-    # the same stops: dig-in, i.e. how far a wheel sank below both its sinkage
-    # before the stop and its static sinkage after the set-down, / the same target
+    # the same stops: dig-in, i.e. how much deeper a wheel sank than both its
+    # sinkage before the stop and its static sinkage after the set-down, / the same target
     # (a wheel unloaded while driving that returns to its static sinkage at rest
     # changes its sinkage without digging in)
     limited_stop_digin_over_target: dict = field(default_factory=lambda: {'straight': 0.0, 'turn': 0.0})

@@ -35,6 +35,7 @@ from terrasim_ros.core import terramechanics as _tm
 from terrasim_ros.core import _engine_kernels as _ek
 from terrasim_ros.core import actuators as _act
 from terrasim_ros.core.contact import wheel_contacts
+from terrasim_ros.core.soilcontact import smoothstep
 
 __all__ = ['SimulationError', 'advance', 'evaluate', 'soil_forces', 'deep_sinkage', 'preslip',
            'relax_sinkage_slip', 'fail', 'SLIP_SPEED_EPSILON', 'SLIP_REST_TIME',
@@ -283,9 +284,8 @@ def normal_slip(sim, v_c, spin):
     (docs/engine.md, "Slow braking")."""
     rsp = sim._r * spin
     u = np.sqrt(v_c[:, 0] ** 2 + v_c[:, 1] ** 2 + rsp * rsp)
-    t = np.clip(u / _ek.BRAKING_SLIP_FADE_SPEED, 0.0, 1.0)
     s = sim._slip_eff
-    return np.where(s < 0.0, t * t * (3.0 - 2.0 * t) * s, s)
+    return np.where(s < 0.0, smoothstep(u / _ek.BRAKING_SLIP_FADE_SPEED) * s, s)
 
 
 def deep_sinkage(sim, f, z, slip):
